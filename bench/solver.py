@@ -1,0 +1,93 @@
+"""Solver benchmark: prints one JSON object (see `rows`). Run: python bench/solver.py"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import numpy_reference  # noqa: E402
+
+from tethernet_ros.config import load_config  # noqa: E402
+from tethernet_ros.model import build_model  # noqa: E402
+from tethernet_ros.solver import Solver  # noqa: E402
+
+REPEATS = 5
+SIM_S = 1.0
+CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
+
+
+def _solver(subdivisions: int) -> Solver:
+    cfg = load_config(CONFIG, [f'net.subdivisions={subdivisions}'])
+    return Solver(build_model(cfg, 0), cfg)
+
+
+def kernel_row(subdivisions: int) -> dict:
+    times = []
+    for _ in range(REPEATS):
+        s = _solver(subdivisions)
+        steps = int(round(SIM_S / s.dt_s))
+        t0 = time.perf_counter()
+        s.advance(steps)
+        times.append((time.perf_counter() - t0) / (steps * s.dt_s))
+    wall = statistics.median(times)
+    steps_per_sim_s = 1.0 / s.dt_s
+    return {'subdivisions': subdivisions, 'contact': False, 'elements': s.model.n_elements,
+            'nodes': s.model.n_nodes, 'dt_s': s.dt_s, 'wall_s_per_sim_s': wall,
+            'real_time_factor': 1.0 / wall,
+            'ns_per_element_step': wall / steps_per_sim_s / s.model.n_elements * 1e9}
+
+
+def numpy_row(subdivisions: int, kernel: dict) -> dict:
+    s = _solver(subdivisions)
+    m = s.model
+    steps = 200
+    times = []
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            numpy_reference.step(s.x, s.v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length,
+                                 m.stiffness, m.damping, m.gravity, s.in_cabin, m.x0,
+                                 s.cabin_force, s.cabin_exit_sq, s.dt_s)
+        times.append((time.perf_counter() - t0) / steps)
+    per_step = statistics.median(times)
+    kernel_step = kernel['wall_s_per_sim_s'] * s.dt_s
+    return {'subdivisions': subdivisions, 'numpy_s_per_step': per_step,
+            'kernel_s_per_step': kernel_step, 'speedup_kernel_over_numpy': per_step / kernel_step}
+
+
+def compile_times() -> dict:
+    """Cold (empty cache) and warm (cached) kernel load in fresh processes."""
+    code = ('import time; t=time.perf_counter(); from tethernet_ros import kernels; '
+            'kernels.warm_up(); print(time.perf_counter()-t)')
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, 'NUMBA_CACHE_DIR': cache}
+        for label in ('cold_s', 'warm_s'):
+            res = subprocess.run([sys.executable, '-c', code], env=env, check=True,
+                                 capture_output=True, text=True)
+            out[label] = float(res.stdout.strip().splitlines()[-1])
+    return out
+
+
+def main() -> None:
+    from tethernet_ros import kernels
+    kernels.warm_up()
+    rows = [kernel_row(n) for n in (1, 2, 4)]
+    ref = [numpy_row(r['subdivisions'], r) for r in rows]
+    print(json.dumps({'benchmark': 'solver', 'repeats': REPEATS, 'sim_s_per_repeat': SIM_S,
+                      'threads': 1, 'python': platform.python_version(),
+                      'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref},
+                     indent=2))
+
+
+if __name__ == '__main__':
+    main()

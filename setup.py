@@ -1,0 +1,44 @@
+"""ament_python build of tethernet_ros; also a plain pip-installable package."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'tethernet_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+    ],
+    package_data={PACKAGE: ['py.typed']},
+    python_requires='>=3.10,<3.13',
+    install_requires=[
+        'numpy>=1.26',
+        'numba>=0.59',
+        'PyYAML>=6',
+        'matplotlib>=3.8',
+        'tqdm>=4.66',
+    ],
+    extras_require={
+        'ros': [
+            'ros-jazzy-rclpy',
+            'ros-jazzy-common-interfaces',
+            'ros-jazzy-rmw-fastrtps-cpp',
+        ],
+        'test': ['pytest>=8'],
+    },
+    zip_safe=False,
+    maintainer='tethernet_ros developers',
+    maintainer_email='tethernet@example.com',
+    description='Tether-net deployment and capture rehearsal for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'tethernet = tethernet_ros.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,104 @@
+"""The `tethernet` command line. User errors print one line and exit 2, never a traceback."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from . import __version__
+from .config import load_config
+from .errors import ConfigError, DivergenceError, ModelError
+from .reference import PAPER_BASELINE
+from .simulation import ensemble_seeds, ensemble_summary, simulate
+
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='tethernet', description=__doc__)
+    p.add_argument('--version', action='version', version=f'tethernet_ros {__version__}')
+    sub = p.add_subparsers(dest='command', required=True)
+    sim = sub.add_parser('simulate', help='run a deployment and print its indices')
+    sim.add_argument('--config', type=Path, help='ROS 2 params file (default: built-in defaults)')
+    sim.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE',
+                     help='override a config key, e.g. --set launch.speed_mps=20 (repeatable)')
+    sim.add_argument('--ensemble', type=int, help='number of seeded runs (run.ensemble)')
+    sim.add_argument('--seed', type=int, help='base seed (run.seed)')
+    sim.add_argument('--out', type=Path, help='write CSV time series and PNG panels here')
+    sim.add_argument('--json', action='store_true', help='print one JSON object on stdout')
+    return p
+
+
+def _fmt(value) -> str:
+    if isinstance(value, dict) and 'mean' in value:
+        return f"{value['mean']:.2f} +- {value['sd']:.2f} [{value['min']:.2f}, {value['max']:.2f}]"
+    if isinstance(value, float):
+        return f'{value:.3f}'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_fmt(v) for v in value) + ']'
+    return str(value)
+
+
+def _print_table(summary: dict) -> None:
+    rows = ['max_long_side_m', 'max_short_side_m', 'max_area_m2', 'time_of_max_area_s',
+            'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2']
+    print(f"{'index':28s} {'this run':44s} paper")
+    for key in rows:
+        print(f'{key:28s} {_fmt(summary.get(key)):44s} {_fmt(PAPER_BASELINE.get(key))}')
+    print(f"{'peak_tension_n':28s} {_fmt(summary['peak_tension_n'])}")
+    print(f"dt {_fmt(summary['dt_s'])} s (stable {_fmt(summary['stable_dt_s'])} s), "
+          f"{_fmt(summary['elements'])} elements, wall {_fmt(summary['wall_s'])} s")
+
+
+def cmd_simulate(args) -> int:
+    overrides = list(args.overrides)
+    if args.ensemble is not None:
+        overrides.append(f'run.ensemble={args.ensemble}')
+    if args.seed is not None:
+        overrides.append(f'run.seed={args.seed}')
+    cfg = load_config(args.config, overrides)
+    n = cfg.run.ensemble
+    seeds = [cfg.run.seed] if n == 1 else ensemble_seeds(cfg.run.seed, n)
+    results = []
+    with tqdm(total=round(n * cfg.solver.duration_s, 3), unit='sim-s', delay=1.0,
+              file=sys.stderr, desc='simulate', leave=False) as bar:
+        for seed in seeds:
+            results.append(simulate(cfg, seed=seed, progress=bar.update))
+    summaries = [r.summary() for r in results]
+    summary = summaries[0] if n == 1 else ensemble_summary(summaries)
+    if args.out is not None:
+        from .plots import deployment_panels
+        from .timeseries import write_csv
+        for res in results:
+            write_csv(res, args.out / f'timeseries_seed{res.seed}.csv')
+        deployment_panels(results, args.out / 'fig15_deployment.png')
+        (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_table(summary)
+        if args.out is not None:
+            print(f'wrote {args.out}/fig15_deployment.png, timeseries_seed*.csv, summary.json')
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {'simulate': cmd_simulate}[args.command](args)
+    except (ConfigError, ModelError) as exc:
+        print(f'tethernet: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    except DivergenceError as exc:
+        print(f'tethernet: run diverged: {exc}', file=sys.stderr)
+        return EXIT_DIVERGED
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,234 @@
+"""One configuration source: schema, validation and loading.
+
+The schema is a set of frozen dataclasses whose fields carry their range, unit and
+description. The same `validate_value` serves the YAML loader, `--set` overrides and
+(later) the ROS parameter callbacks, so every entry point refuses the same values with
+the same message. Files use the ROS 2 params-file layout::
+
+    tethernet_capture:
+      ros__parameters:
+        net: {length_m: 16.0, ...}
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import yaml
+
+from .errors import ConfigError
+
+NODE_NAME = 'tethernet_capture'
+
+
+def spec(default, lo=None, hi=None, doc='', *, choices=None):
+    """A schema field: default, inclusive range [lo, hi] (or choices) and description."""
+    return field(default=default, metadata={'lo': lo, 'hi': hi, 'doc': doc, 'choices': choices})
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    length_m: float = spec(16.0, 1.0, 200.0, 'long side of the rectangular net')
+    width_m: float = spec(8.0, 0.5, 200.0, 'short side of the net')
+    mesh_m: float = spec(0.8, 0.05, 10.0, 'square mesh size; must divide length and width')
+    subdivisions: int = spec(1, 1, 16, 'truss elements per tether segment (fidelity)')
+    density_kg_m3: float = spec(1440.0, 100.0, 20000.0, 'tether material density (Aramid III)')
+    main_diameter_m: float = spec(0.5e-3, 1e-5, 0.05, 'interior (main) tether diameter')
+    main_modulus_pa: float = spec(748.7e6, 1e5, 1e12, 'main tether Young modulus')
+    side_diameter_m: float = spec(2.0e-3, 1e-5, 0.05, 'perimeter (side) tether diameter')
+    side_modulus_pa: float = spec(46.2e6, 1e5, 1e12, 'side tether Young modulus')
+    towing_diameter_m: float = spec(2.0e-3, 1e-5, 0.05, 'towing tether diameter')
+    towing_modulus_pa: float = spec(59.5e6, 1e5, 1e12, 'towing tether Young modulus')
+    block_circle_diameter_m: float = spec(
+        21.2, 1.0, 1000.0, 'diameter of the circle the blocks reach when the net is flat and taut '
+        '(sets the towing tether lengths)')
+
+
+@dataclass(frozen=True)
+class LaunchConfig:
+    block_mass_kg: float = spec(0.17, 1e-3, 100.0, 'mass of each of the ten towing blocks')
+    speed_mps: float = spec(30.0, 0.0, 500.0, 'muzzle speed of each block')
+    angle_deg: float = spec(16.0, 0.0, 89.0, 'angle between each block axis and the launch axis')
+    stowed_scale: float = spec(0.03, 1e-3, 0.5, 'stowed state: the flat deployed layout scaled '
+                               'by this factor about the net centre')
+    stowed_jitter_m: float = spec(5e-3, 0.0, 0.1, 'stowed state: sd of the seeded Gaussian '
+                                  'perturbation of every net node')
+    cabin_exit_length_m: float = spec(0.3, 0.0, 10.0, 'distance a net node travels from its '
+                                      'stowed position before it is out of the cabin')
+    cabin_friction_n_per_m: float = spec(0.25, 0.0, 100.0, 'Coulomb resistance of the cabin on '
+                                         'stowed tether, per metre of tether')
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    dt_s: float = spec(0.0, 0.0, 0.1, 'time step; 0 = cfl_fraction x the computed stable step')
+    cfl_fraction: float = spec(0.9, 0.01, 1.0, 'fraction of the stable step used when dt_s is 0')
+    damping_ratio: float = spec(0.06, 0.0, 1.0, 'axial dashpot of each taut element, as a '
+                                'fraction of critical damping of its own mode')
+    duration_s: float = spec(4.0, 0.01, 600.0, 'simulated time of a run')
+    record_interval_s: float = spec(0.01, 1e-4, 1.0, 'sampling interval of the time series')
+
+
+@dataclass(frozen=True)
+class EnvironmentConfig:
+    gravity_mps2: float = spec(0.0, 0.0, 30.0, 'gravity; 0 in space, 9.81 for the ground test')
+    elevation_deg: float = spec(90.0, -90.0, 90.0, 'launch axis elevation above the horizon '
+                                '(used only when gravity is on)')
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    seed: int = spec(0, 0, 2**31 - 1, 'seed of the stowed-state perturbation')
+    ensemble: int = spec(1, 1, 1000, 'number of seeded perturbations a run is averaged over')
+
+
+@dataclass(frozen=True)
+class Config:
+    net: NetConfig = field(default_factory=NetConfig)
+    launch: LaunchConfig = field(default_factory=LaunchConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def flat(self) -> dict[str, Any]:
+        """Every key as 'section.name' -> value."""
+        return {f'{s}.{f.name}': getattr(getattr(self, s), f.name) for s, f in _fields()}
+
+    def nested(self) -> dict[str, dict[str, Any]]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **flat: Any) -> 'Config':
+        """A copy with flat 'section.name' keys overridden (validated)."""
+        values = self.flat()
+        for key, value in flat.items():
+            values[key] = validate_value(key, value)
+        return _build(values)
+
+
+def _fields() -> Iterator[tuple[str, dataclasses.Field]]:
+    for section in dataclasses.fields(Config):
+        for f in dataclasses.fields(section.default_factory):
+            yield section.name, f
+
+
+FIELDS: dict[str, dataclasses.Field] = {f'{s}.{f.name}': f for s, f in _fields()}
+
+
+def describe_range(key: str) -> str:
+    meta = FIELDS[key].metadata
+    if meta['choices']:
+        return 'one of ' + ', '.join(map(str, meta['choices']))
+    return f"[{meta['lo']:g}, {meta['hi']:g}]"
+
+
+def validate_value(key: str, value: Any) -> Any:
+    """Return `value` converted to the key's type, or raise ConfigError naming key and range."""
+    if key not in FIELDS:
+        raise ConfigError(f'unknown config key {key!r}; known keys: {", ".join(FIELDS)}')
+    f = FIELDS[key]
+    meta = f.metadata
+    kind = type(f.default)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f'{key} = {value!r}: must be true or false')
+        return value
+    if kind is str:
+        if value not in meta['choices']:
+            raise ConfigError(f'{key} = {value!r}: must be {describe_range(key)}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{key} = {value!r}: must be a number in {describe_range(key)}')
+    if kind is int:
+        if float(value) != int(value):
+            raise ConfigError(f'{key} = {value!r}: must be an integer in {describe_range(key)}')
+        value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f'{key} = {value!r}: must be finite, in {describe_range(key)}')
+    if not meta['lo'] <= value <= meta['hi']:
+        raise ConfigError(f'{key} = {value!r}: out of range, allowed {describe_range(key)}')
+    return value
+
+
+def _check_consistency(cfg: Config) -> None:
+    net = cfg.net
+    for key, side in (('net.length_m', net.length_m), ('net.width_m', net.width_m)):
+        cells = side / net.mesh_m
+        if abs(cells - round(cells)) > 1e-6 or round(cells) < 2:
+            raise ConfigError(f'{key} = {side:g}: must be a whole multiple (>= 2) of '
+                              f'net.mesh_m = {net.mesh_m:g}')
+    half_diag = math.hypot(net.length_m, net.width_m) / 2
+    if net.block_circle_diameter_m / 2 <= half_diag:
+        raise ConfigError(f'net.block_circle_diameter_m = {net.block_circle_diameter_m:g}: must '
+                          f'exceed the net diagonal {2 * half_diag:.3f} m so every towing tether '
+                          'has a positive length')
+    if cfg.solver.record_interval_s > cfg.solver.duration_s:
+        raise ConfigError(f'solver.record_interval_s = {cfg.solver.record_interval_s:g}: must not '
+                          f'exceed solver.duration_s = {cfg.solver.duration_s:g}')
+
+
+def _build(flat: dict[str, Any]) -> Config:
+    sections: dict[str, dict[str, Any]] = {}
+    for key, value in flat.items():
+        section, name = key.split('.', 1)
+        sections.setdefault(section, {})[name] = value
+    cfg = Config(**{s.name: s.default_factory(**sections.get(s.name, {}))
+                    for s in dataclasses.fields(Config)})
+    _check_consistency(cfg)
+    return cfg
+
+
+def _flatten(tree: Any, where: str) -> dict[str, Any]:
+    if not isinstance(tree, dict):
+        raise ConfigError(f'{where or "top level"}: expected a mapping of sections')
+    out: dict[str, Any] = {}
+    for section, body in tree.items():
+        if not isinstance(body, dict):
+            raise ConfigError(f'{section}: expected a mapping of keys, got {body!r}')
+        for name, value in body.items():
+            out[f'{section}.{name}'] = value
+    return out
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'section.key=value' -> (key, YAML-parsed value)."""
+    key, sep, raw = text.partition('=')
+    if not sep or not key.strip():
+        raise ConfigError(f'--set {text!r}: expected KEY=VALUE, e.g. launch.speed_mps=20')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'--set {text!r}: value is not valid YAML ({exc})') from None
+    return key.strip(), value
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
+    """Load a params-file (or the defaults), apply 'key=value' overrides, validate."""
+    values = Config().flat()
+    if path is not None:
+        try:
+            text = Path(path).read_text()
+            doc = yaml.safe_load(text) or {}
+        except OSError as exc:
+            raise ConfigError(f'cannot read config {path}: {exc.strerror}') from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f'config {path} is not valid YAML: {exc}') from None
+        body = doc.get(NODE_NAME, doc.get('/**')) if isinstance(doc, dict) else None
+        if not isinstance(body, dict) or 'ros__parameters' not in body:
+            raise ConfigError(f'config {path}: expected "{NODE_NAME}: ros__parameters: ..." '
+                              '(ROS 2 params-file layout)')
+        for key, value in _flatten(body['ros__parameters'], '').items():
+            values[key] = validate_value(key, value)
+    for text in overrides:
+        key, value = parse_override(text)
+        values[key] = validate_value(key, value)
+    return _build(values)
+
+
+def dump_params_file(cfg: Config) -> str:
+    """The config as a ROS 2 params-file (YAML text)."""
+    return yaml.safe_dump({NODE_NAME: {'ros__parameters': cfg.nested()}}, sort_keys=False)

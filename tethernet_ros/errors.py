@@ -1,0 +1,21 @@
+"""The package's error types: one root, a subclass per kind of failure."""
+
+
+class TethernetError(Exception):
+    """Root of every error tethernet_ros raises on purpose."""
+
+
+class ConfigError(TethernetError):
+    """A configuration value, file or override is invalid (names the key)."""
+
+
+class ModelError(TethernetError):
+    """The model cannot be built or stepped as asked (e.g. an unstable dt)."""
+
+
+class DivergenceError(TethernetError):
+    """The explicit integration blew up: non-finite state or runaway energy."""
+
+    def __init__(self, message: str, *, time_s: float):
+        super().__init__(message)
+        self.time_s = time_s
