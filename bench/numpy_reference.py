@@ -9,7 +9,7 @@ import numpy as np
 
 
 def step(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gravity,
-         in_cabin, x_stowed, cabin_force, cabin_exit_sq, dt):
+         in_cabin, cabin_force, cabin_mouth_x, dt):
     """One central-difference step in place; returns the element tensions (N)."""
     d = x[elem_j] - x[elem_i]
     length = np.sqrt(np.einsum('ij,ij->i', d, d))
@@ -29,6 +29,5 @@ def step(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gravit
     keep = np.where(loss >= speed, 0.0, 1.0 - loss / np.where(speed > 0, speed, 1.0))
     v[in_cabin] *= keep[in_cabin, None]
     x += dt * v
-    moved = x - x_stowed
-    in_cabin &= np.einsum('ij,ij->i', moved, moved) <= cabin_exit_sq
+    in_cabin &= x[:, 0] <= cabin_mouth_x
     return tension

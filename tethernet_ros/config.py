@@ -56,8 +56,8 @@ class LaunchConfig:
                                'by this factor about the net centre')
     stowed_jitter_m: float = spec(5e-3, 0.0, 0.1, 'stowed state: sd of the seeded Gaussian '
                                   'perturbation of every net node')
-    cabin_exit_length_m: float = spec(0.3, 0.0, 10.0, 'distance a net node travels from its '
-                                      'stowed position before it is out of the cabin')
+    cabin_depth_m: float = spec(0.3, 0.0, 10.0, 'depth of the net cabin: the stowed net is a '
+                                'cone, its perimeter at the mouth, its centre this deep')
     cabin_friction_n_per_m: float = spec(0.25, 0.0, 100.0, 'Coulomb resistance of the cabin on '
                                          'stowed tether, per metre of tether')
 

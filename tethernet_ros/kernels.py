@@ -47,13 +47,13 @@ def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, t
 
 
 @njit(cache=True, fastmath=False)
-def integrate(x, v, force, inv_mass, gravity, in_cabin, x_stowed, cabin_force, cabin_exit_sq,
+def integrate(x, v, force, inv_mass, gravity, in_cabin, cabin_force, cabin_mouth_x,
               dt):
     """Central difference (eq. 10-12) with the cabin's Coulomb resistance.
 
     v(t+dt/2) = v(t-dt/2) + dt a(t); x(t+dt) = x(t) + dt v(t+dt/2). A node still in the
     cabin loses up to dt*F/m of speed, never more than it has (friction cannot reverse a
-    velocity); it leaves the cabin once it is cabin_exit_sq**0.5 from its stowed position.
+    velocity); it leaves the cabin once it is past the mouth, x > cabin_mouth_x.
     """
     for i in range(x.shape[0]):
         vx = v[i, 0] + dt * (force[i, 0] * inv_mass[i] + gravity[0])
@@ -72,17 +72,13 @@ def integrate(x, v, force, inv_mass, gravity, in_cabin, x_stowed, cabin_force, c
         x[i, 0] += dt * vx
         x[i, 1] += dt * vy
         x[i, 2] += dt * vz
-        if in_cabin[i]:
-            ex = x[i, 0] - x_stowed[i, 0]
-            ey = x[i, 1] - x_stowed[i, 1]
-            ez = x[i, 2] - x_stowed[i, 2]
-            if ex * ex + ey * ey + ez * ez > cabin_exit_sq:
-                in_cabin[i] = False
+        if in_cabin[i] and x[i, 0] > cabin_mouth_x:
+            in_cabin[i] = False
 
 
 @njit(cache=True, fastmath=False)
 def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gravity,
-            in_cabin, x_stowed, cabin_force, cabin_exit_sq, dt, n_steps,
+            in_cabin, cabin_force, cabin_mouth_x, dt, n_steps,
             force, tension, tension_sum):
     """Take `n_steps` steps of size `dt` in place.
 
@@ -95,8 +91,7 @@ def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gra
         truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, tension)
         for e in range(tension.shape[0]):
             tension_sum[e] += tension[e]
-        integrate(x, v, force, inv_mass, gravity, in_cabin, x_stowed, cabin_force,
-                  cabin_exit_sq, dt)
+        integrate(x, v, force, inv_mass, gravity, in_cabin, cabin_force, cabin_mouth_x, dt)
     for i in range(x.shape[0]):
         if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
                 and math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])
@@ -112,5 +107,4 @@ def warm_up() -> None:
     v = np.zeros((2, 3))
     f = np.zeros((2, 3))
     advance(x, v, np.ones(2), np.array([0], np.int64), np.array([1], np.int64), np.ones(1),
-            np.ones(1), np.zeros(1), np.zeros(3), np.zeros(2, np.bool_), x.copy(), np.zeros(2),
-            1.0, 1e-3, 1, f, np.zeros(1), np.zeros(1))
+            np.ones(1), np.zeros(1), np.zeros(3), np.zeros(2, np.bool_), np.zeros(2), 0.0, 1e-3, 1, f, np.zeros(1), np.zeros(1))

@@ -150,6 +150,9 @@ def build_model(cfg: Config, seed: int) -> NetModel:
 
     rng = np.random.default_rng(seed)
     x0 = x_ref * launch.stowed_scale
+    # Cone fold: the perimeter at the cabin mouth (x = 0), the centre at the bottom.
+    ring = np.maximum(np.abs(x_ref[:, 1]) / half_l, np.abs(x_ref[:, 2]) / half_w)
+    x0[:, 0] = -launch.cabin_depth_m * np.clip(1.0 - ring, 0.0, 1.0)
     jitter = rng.normal(0.0, launch.stowed_jitter_m, size=(n, 3))
     jitter[block_nodes] = 0.0
     x0 = x0 + jitter

@@ -37,12 +37,9 @@ class Solver:
         self.dt_s = requested if requested > 0 else cfg.solver.cfl_fraction * self.stable.dt_s
         self.x = model.x0.copy()
         self.v = model.v0.copy()
-        self.in_cabin = np.ones(model.n_nodes, dtype=np.bool_)
-        self.in_cabin[model.block_nodes] = False
+        self.in_cabin = model.x0[:, 0] < 0.0
         launch = cfg.launch
-        import os
-        self.cabin_force = launch.cabin_friction_n_per_m * (model.tether_length if not os.environ.get('SURF') else model.tether_surface / 0.5e-3)
-        self.cabin_exit_sq = launch.cabin_exit_length_m ** 2
+        self.cabin_force = launch.cabin_friction_n_per_m * model.tether_length
         self.force = np.zeros_like(self.x)
         self.tension = np.zeros(model.n_elements)
         self.tension_sum = np.zeros(model.n_elements)
@@ -58,7 +55,7 @@ class Solver:
         m = self.model
         finite = kernels.advance(
             self.x, self.v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length, m.stiffness,
-            m.damping, m.gravity, self.in_cabin, m.x0, self.cabin_force, self.cabin_exit_sq,
+            m.damping, m.gravity, self.in_cabin, self.cabin_force, 0.0,
             self.dt_s, n_steps, self.force, self.tension, self.tension_sum)
         self.steps += n_steps
         if not finite:

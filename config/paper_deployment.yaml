@@ -1,0 +1,38 @@
+# The paper's reference case (Yue et al. 2023, Table 1-3): deployment in space, no target.
+# ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
+# Every key, its unit and allowed range: README "Config reference".
+tethernet_capture:
+  ros__parameters:
+    net:
+      length_m: 16.0
+      width_m: 8.0
+      mesh_m: 0.8
+      subdivisions: 1
+      density_kg_m3: 1440.0
+      main_diameter_m: 0.0005
+      main_modulus_pa: 748.7e+6
+      side_diameter_m: 0.002
+      side_modulus_pa: 46.2e+6
+      towing_diameter_m: 0.002
+      towing_modulus_pa: 59.5e+6
+      block_circle_diameter_m: 21.2
+    launch:
+      block_mass_kg: 0.17
+      speed_mps: 30.0
+      angle_deg: 16.0
+      stowed_scale: 0.03
+      stowed_jitter_m: 0.005
+      cabin_depth_m: 0.3
+      cabin_friction_n_per_m: 0.25
+    solver:
+      dt_s: 0.0
+      cfl_fraction: 0.9
+      damping_ratio: 0.06
+      duration_s: 4.0
+      record_interval_s: 0.01
+    environment:
+      gravity_mps2: 0.0
+      elevation_deg: 90.0
+    run:
+      seed: 0
+      ensemble: 1

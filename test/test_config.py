@@ -1,0 +1,87 @@
+"""Configuration: one schema, validated once, clear errors naming key and range."""
+import subprocess
+import sys
+
+import pytest
+
+from tethernet_ros.cli import main
+from tethernet_ros.config import (FIELDS, Config, dump_params_file, load_config,
+                                  validate_value)
+from tethernet_ros.errors import ConfigError
+
+from conftest import CONFIG_DIR
+
+
+def test_shipped_configs_load_and_are_complete():
+    for path in CONFIG_DIR.glob('*.yaml'):
+        cfg = load_config(path)
+        assert set(cfg.flat()) == set(FIELDS)
+
+
+def test_paper_config_is_the_papers_baseline(paper_config_path):
+    cfg = load_config(paper_config_path)
+    assert cfg.launch.block_mass_kg == 0.17 and cfg.launch.speed_mps == 30.0
+    assert cfg.environment.gravity_mps2 == 0.0
+    assert (cfg.net.length_m, cfg.net.width_m, cfg.net.mesh_m) == (16.0, 8.0, 0.8)
+
+
+def test_override_applies_and_is_typed():
+    cfg = load_config(overrides=['launch.speed_mps=20', 'net.subdivisions=2'])
+    assert cfg.launch.speed_mps == 20.0 and isinstance(cfg.launch.speed_mps, float)
+    assert cfg.net.subdivisions == 2
+
+
+@pytest.mark.parametrize('text, fragment', [
+    ('launch.speed_mps=-1', 'launch.speed_mps = -1.0: out of range, allowed [0, 500]'),
+    ('net.subdivisions=2.5', 'net.subdivisions = 2.5: must be an integer in [1, 16]'),
+    ('net.subdivisions=0', 'allowed [1, 16]'),
+    ('solver.dt_s=abc', "solver.dt_s = 'abc': must be a number in [0, 0.1]"),
+    ('launch.speed=3', "unknown config key 'launch.speed'"),
+    ('speed', 'expected KEY=VALUE'),
+    ('net.mesh_m=0.7', 'must be a whole multiple'),
+])
+def test_bad_values_name_key_and_range(text, fragment):
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides=[text])
+    assert fragment in str(err.value)
+
+
+def test_bad_file_layout_is_refused(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('net: {length_m: 16.0}\n')
+    with pytest.raises(ConfigError, match='ros__parameters'):
+        load_config(bad)
+    bad.write_text('tethernet_capture:\n  ros__parameters:\n    net: {length_m: -3.0}\n')
+    with pytest.raises(ConfigError, match=r'net.length_m = -3.0: out of range, allowed \[1, 200\]'):
+        load_config(bad)
+
+
+def test_dump_round_trips(tmp_path):
+    cfg = load_config(overrides=['launch.block_mass_kg=0.19'])
+    path = tmp_path / 'round.yaml'
+    path.write_text(dump_params_file(cfg))
+    assert load_config(path) == cfg
+
+
+def test_validate_value_rejects_bool_for_number():
+    with pytest.raises(ConfigError):
+        validate_value('launch.speed_mps', True)
+
+
+def test_config_is_frozen():
+    with pytest.raises(Exception):
+        Config().net.length_m = 3.0  # type: ignore[misc]
+
+
+def test_cli_bad_value_exits_2_without_traceback():
+    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'simulate', '--set',
+                           'launch.speed_mps=900'], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert 'launch.speed_mps = 900' in proc.stderr and 'allowed [0, 500]' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_cli_refused_dt_exits_2(capsys):
+    assert main(['simulate', '--set', 'solver.dt_s=0.05']) == 2
+    err = capsys.readouterr().err
+    assert 'exceeds the stable step' in err

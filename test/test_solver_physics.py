@@ -1,0 +1,144 @@
+"""The stepper against closed forms and conservation laws."""
+import math
+
+import numpy as np
+import pytest
+
+from tethernet_ros import kernels
+from tethernet_ros.config import load_config
+from tethernet_ros.errors import DivergenceError, ModelError
+from tethernet_ros.model import build_model
+from tethernet_ros.solver import Solver
+
+
+def _advance(x, v, inv_mass, ei, ej, l0, k, c, gravity, n_steps, dt):
+    force = np.zeros_like(x)
+    tension = np.zeros(len(ei))
+    ok = kernels.advance(x, v, inv_mass, ei, ej, l0, k, c, gravity,
+                         np.zeros(len(x), np.bool_), np.zeros(len(x)), 0.0, dt, n_steps,
+                         force, tension, np.zeros(len(ei)))
+    assert ok
+    return tension
+
+
+def test_two_node_spring_matches_its_closed_form():
+    """Two masses flying apart snap a slack tether taut: it holds for half a period
+    pi / omega with omega = sqrt(2 k / m), stretches by v_rel sqrt(mu / k), and returns
+    them with the relative speed reversed (undamped, elastic)."""
+    k, m, v0, l0, dt = 500.0, 0.2, 1.5, 1.0, 2e-5
+    omega = math.sqrt(2 * k / m)
+    x = np.array([[0.0, 0, 0], [0.9, 0, 0]])
+    v = np.array([[-v0, 0, 0], [v0, 0, 0]])
+    args = (np.full(2, 1 / m), np.array([0]), np.array([1]), np.array([l0]), np.array([k]),
+            np.array([0.0]), np.zeros(3))
+    taut_steps, stretch = 0, 0.0
+    for _ in range(int(0.3 / dt)):
+        tension = _advance(x, v, *args, 1, dt)
+        taut_steps += tension[0] > 0
+        stretch = max(stretch, x[1, 0] - x[0, 0] - l0)
+    assert taut_steps * dt == pytest.approx(math.pi / omega, rel=2e-3)
+    assert stretch == pytest.approx(2 * v0 * math.sqrt(m / 2 / k), rel=2e-3)
+    assert v[1, 0] - v[0, 0] == pytest.approx(-2 * v0, rel=2e-3)
+
+
+def test_tension_only_slack_element_carries_nothing():
+    x = np.array([[0.0, 0, 0], [0.9, 0, 0]])
+    v = np.array([[0.0, 0, 0], [-1.0, 0, 0]])
+    tension = _advance(x, v, np.ones(2), np.array([0]), np.array([1]), np.array([1.0]),
+                       np.array([1e4]), np.array([5.0]), np.zeros(3), 1, 1e-4)
+    assert tension[0] == 0.0
+    np.testing.assert_array_equal(v, [[0.0, 0, 0], [-1.0, 0, 0]])
+
+
+def test_wave_speed_along_a_tether():
+    """A tensile step travels at sqrt(E / rho) along a finely divided tether."""
+    E, rho, d, n, length = 748.7e6, 1440.0, 0.5e-3, 400, 20.0
+    area = math.pi / 4 * d ** 2
+    le = length / n
+    mass = np.full(n + 1, rho * area * le)
+    mass[[0, -1]] /= 2
+    x = np.zeros((n + 1, 3))
+    x[:, 0] = np.linspace(0, length, n + 1)
+    v = np.zeros_like(x)
+    v[-1, 0] = 0.5  # the far end pulled away
+    inv = 1.0 / mass
+    inv[-1] = 0.0   # ... at a constant speed
+    ei, ej = np.arange(n), np.arange(1, n + 1)
+    l0 = np.full(n, le)
+    k = E * area / l0
+    c = np.zeros(n)
+    dt = 0.5 * le / math.sqrt(E / rho)
+    probe = n // 4
+    t = 0.0
+    while True:
+        tension = _advance(x, v, inv, ei, ej, l0, k, c, np.zeros(3), 1, dt)
+        t += dt
+        if tension[probe] > 0.5 * (E * area * 0.5 / math.sqrt(E / rho)):
+            break
+    travelled = length - x[probe, 0]
+    assert travelled / t == pytest.approx(math.sqrt(E / rho), rel=0.03)
+
+
+@pytest.fixture(scope='module')
+def free_cfg(paper_config_path):
+    """The paper's net with no external force: no cabin friction, no gravity."""
+    return load_config(paper_config_path, ['launch.cabin_friction_n_per_m=0'])
+
+
+def test_momentum_conserved_without_external_force(free_cfg):
+    s = Solver(build_model(free_cfg, 0), free_cfg)
+    p0 = s.momentum()
+    for _ in range(20):
+        s.advance(100)
+    assert np.linalg.norm(s.momentum() - p0) / np.linalg.norm(p0) < 1e-9
+
+
+def test_energy_drift_bounded_without_damping(free_cfg):
+    """Undamped, tension-only switching pumps energy near the linear limit (README), so this
+    runs at a quarter of the stable step, where the drift must stay under 0.5 %."""
+    cfg = free_cfg.replace(**{'solver.damping_ratio': 0.0, 'solver.cfl_fraction': 0.25})
+    s = Solver(build_model(cfg, 0), cfg)
+    e0 = s.energy()['total_j']
+    drift = 0.0
+    for _ in range(300):
+        s.advance(40)
+        drift = max(drift, abs(s.energy()['total_j'] - e0) / e0)
+    assert drift < 0.005
+
+
+def test_default_step_never_gains_energy(paper_config_path):
+    """At the default dt and damping, energy only decreases (to 1e-4 of its initial value)."""
+    cfg = load_config(paper_config_path, ['launch.cabin_friction_n_per_m=0'])
+    s = Solver(build_model(cfg, 0), cfg)
+    previous = e0 = s.energy()['total_j']
+    for _ in range(400):
+        s.advance(10)
+        now = s.energy()['total_j']
+        assert now <= previous + 1e-4 * e0
+        previous = now
+
+
+def test_dt_above_the_stable_step_is_refused(paper_config_path):
+    cfg = load_config(paper_config_path)
+    model = build_model(cfg, 0)
+    stable = Solver(model, cfg).stable.dt_s
+    with pytest.raises(ModelError, match='exceeds the stable step'):
+        Solver(model, cfg, dt_s=1.01 * stable)
+    Solver(model, cfg, dt_s=0.99 * stable)
+
+
+def test_stable_step_matches_the_element_wave_estimate(paper_config_path):
+    cfg = load_config(paper_config_path)
+    s = Solver(build_model(cfg, 0), cfg)
+    # Gershgorin bound sits within the element wave-transit estimate of eq. 18-19.
+    assert 0.5 * s.stable.element_wave_dt_s < s.stable.dt_s <= s.stable.element_wave_dt_s
+
+
+def test_divergence_is_detected(paper_config_path):
+    cfg = load_config(paper_config_path)
+    model = build_model(cfg, 0)
+    s = Solver(model, cfg, dt_s=3.0 * Solver(model, cfg).stable.dt_s, allow_unstable=True)
+    with pytest.raises(DivergenceError) as err:
+        for _ in range(200):
+            s.advance(10)
+    assert err.value.time_s > 0
