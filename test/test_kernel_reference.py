@@ -13,17 +13,23 @@ sys.path.insert(0, str(ROOT / 'bench'))
 import numpy_reference  # noqa: E402
 
 
-def test_kernel_equals_numpy_reference(paper_config_path):
+def test_kernel_step_equals_numpy_reference_step(paper_config_path):
+    """Compared one step at a time along a trajectory: the deployment is chaotic, so
+    round-off differences in summation order would grow over many steps."""
     cfg = load_config(paper_config_path, ['net.subdivisions=2'])
-    fast = Solver(build_model(cfg, 3), cfg)
-    ref = Solver(build_model(cfg, 3), cfg)
-    m = ref.model
-    for _ in range(500):  # past the first snaps and the first nodes leaving the cabin
-        numpy_reference.step(ref.x, ref.v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length,
-                             m.stiffness, m.damping, m.gravity, ref.in_cabin, ref.cabin_force,
-                             0.0, ref.dt_s)
-    fast.advance(500)
-    assert 0 < fast.in_cabin.sum() < fast.in_cabin.size
-    np.testing.assert_array_equal(fast.in_cabin, ref.in_cabin)
-    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.v, ref.v, rtol=0, atol=1e-7)
+    s = Solver(build_model(cfg, 3), cfg)
+    m = s.model
+    checked_mixed_cabin = False
+    for chunk in (0, 50, 100, 200, 400, 800):
+        s.advance(chunk) if chunk else None
+        x, v, cabin = s.x.copy(), s.v.copy(), s.in_cabin.copy()
+        tension = numpy_reference.step(x, v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length,
+                                       m.stiffness, m.damping, m.gravity, cabin, s.cabin_force,
+                                       0.0, s.dt_s)
+        s.advance(1)
+        checked_mixed_cabin |= 0 < cabin.sum() < cabin.size
+        np.testing.assert_array_equal(s.in_cabin, cabin)
+        np.testing.assert_allclose(s.tension, tension, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(s.x, x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(s.v, v, rtol=0, atol=1e-10)
+    assert checked_mixed_cabin
