@@ -23,7 +23,7 @@ tethernet_capture:
       stowed_scale: 0.03
       stowed_jitter_m: 0.005
       cabin_depth_m: 0.3
-      cabin_friction_n_per_m: 0.25
+      unfold_resistance_n: 0.1
     solver:
       dt_s: 0.0
       cfl_fraction: 0.9

@@ -19,17 +19,18 @@ def test_kernel_step_equals_numpy_reference_step(paper_config_path):
     cfg = load_config(paper_config_path, ['net.subdivisions=2'])
     s = Solver(build_model(cfg, 3), cfg)
     m = s.model
-    checked_mixed_cabin = False
+    checked_mixed_folds = False
     for chunk in (0, 50, 100, 200, 400, 800):
-        s.advance(chunk) if chunk else None
-        x, v, cabin = s.x.copy(), s.v.copy(), s.in_cabin.copy()
+        if chunk:
+            s.advance(chunk)
+        x, v, folded = s.x.copy(), s.v.copy(), s.folded.copy()
         tension = numpy_reference.step(x, v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length,
-                                       m.stiffness, m.damping, m.gravity, cabin, s.cabin_force,
-                                       0.0, s.dt_s)
+                                       m.stiffness, m.damping, m.reduced_mass, folded,
+                                       s.unfold_force, m.gravity, s.dt_s)
         s.advance(1)
-        checked_mixed_cabin |= 0 < cabin.sum() < cabin.size
-        np.testing.assert_array_equal(s.in_cabin, cabin)
+        checked_mixed_folds |= 0 < folded.sum() < folded.size
+        np.testing.assert_array_equal(s.folded, folded)
         np.testing.assert_allclose(s.tension, tension, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(s.x, x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(s.v, v, rtol=0, atol=1e-10)
-    assert checked_mixed_cabin
+    assert checked_mixed_folds

@@ -14,8 +14,8 @@ from tethernet_ros.solver import Solver
 def _advance(x, v, inv_mass, ei, ej, l0, k, c, gravity, n_steps, dt):
     force = np.zeros_like(x)
     tension = np.zeros(len(ei))
-    ok = kernels.advance(x, v, inv_mass, ei, ej, l0, k, c, gravity,
-                         np.zeros(len(x), np.bool_), np.zeros(len(x)), 0.0, dt, n_steps,
+    ok = kernels.advance(x, v, inv_mass, ei, ej, l0, k, c, np.ones(len(ei)),
+                         np.zeros(len(ei), np.bool_), 0.0, gravity, dt, n_steps,
                          force, tension, np.zeros(len(ei)))
     assert ok
     return tension
@@ -81,8 +81,8 @@ def test_wave_speed_along_a_tether():
 
 @pytest.fixture(scope='module')
 def free_cfg(paper_config_path):
-    """The paper's net with no external force: no cabin friction, no gravity."""
-    return load_config(paper_config_path, ['launch.cabin_friction_n_per_m=0'])
+    """The paper's net in space: no external force."""
+    return load_config(paper_config_path)
 
 
 def test_momentum_conserved_without_external_force(free_cfg):
@@ -96,7 +96,8 @@ def test_momentum_conserved_without_external_force(free_cfg):
 def test_energy_drift_bounded_without_damping(free_cfg):
     """Undamped, tension-only switching pumps energy near the linear limit (README), so this
     runs at a quarter of the stable step, where the drift must stay under 0.5 %."""
-    cfg = free_cfg.replace(**{'solver.damping_ratio': 0.0, 'solver.cfl_fraction': 0.25})
+    cfg = free_cfg.replace(**{'solver.damping_ratio': 0.0, 'solver.cfl_fraction': 0.25,
+                              'launch.unfold_resistance_n': 0.0})
     s = Solver(build_model(cfg, 0), cfg)
     e0 = s.energy()['total_j']
     drift = 0.0
@@ -108,7 +109,7 @@ def test_energy_drift_bounded_without_damping(free_cfg):
 
 def test_default_step_never_gains_energy(paper_config_path):
     """At the default dt and damping, energy only decreases (to 1e-4 of its initial value)."""
-    cfg = load_config(paper_config_path, ['launch.cabin_friction_n_per_m=0'])
+    cfg = load_config(paper_config_path)
     s = Solver(build_model(cfg, 0), cfg)
     previous = e0 = s.energy()['total_j']
     for _ in range(400):

@@ -58,8 +58,8 @@ class LaunchConfig:
                                   'perturbation of every net node')
     cabin_depth_m: float = spec(0.3, 0.0, 10.0, 'depth of the net cabin: the stowed net is a '
                                 'cone, its perimeter at the mouth, its centre this deep')
-    cabin_friction_n_per_m: float = spec(0.25, 0.0, 100.0, 'Coulomb resistance of the cabin on '
-                                         'stowed tether, per metre of tether')
+    unfold_resistance_n: float = spec(0.1, 0.0, 100.0, 'Coulomb force with which a folded '
+                                      'tether element resists unfolding, until first taut')
 
 
 @dataclass(frozen=True)

@@ -11,11 +11,14 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=False)
-def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, tension):
-    """Add tension-only truss forces (eq. 1-2) to `force` (n, 3); write `tension` (e,) in N.
+def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass, folded,
+                 unfold_force, dt, force, tension):
+    """Add tether forces to `force` (n, 3); write `tension` (e,) in N.
 
-    An element pulls with k (l - l0) + c dl/dt when stretched, clipped at zero: tethers
-    never push. Slack elements carry nothing.
+    Taut: k (l - l0) + c dl/dt, clipped at zero: tethers never push (eq. 1-2). Slack: nothing,
+    except that an element still `folded` (never yet pulled straight) resists lengthening
+    with a Coulomb force up to `unfold_force`, capped so it cannot reverse the elongation
+    rate within the step. An element is unfolded for good the first time it is taut.
     """
     for e in range(elem_i.shape[0]):
         i = elem_i[e]
@@ -25,8 +28,8 @@ def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, t
         dz = x[j, 2] - x[i, 2]
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         stretch = length - rest_length[e]
-        if stretch <= 0.0:
-            tension[e] = 0.0
+        tension[e] = 0.0
+        if stretch <= 0.0 and not folded[e] or length < 1e-12:
             continue
         inv = 1.0 / length
         ux = dx * inv
@@ -34,9 +37,15 @@ def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, t
         uz = dz * inv
         rate = ((v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
                 + (v[j, 2] - v[i, 2]) * uz)
-        t = stiffness[e] * stretch + damping[e] * rate
-        if t < 0.0:
-            t = 0.0
+        if stretch > 0.0:
+            folded[e] = False
+            t = stiffness[e] * stretch + damping[e] * rate
+            if t < 0.0:
+                t = 0.0
+        elif rate > 0.0:
+            t = min(unfold_force, reduced_mass[e] * rate / dt)
+        else:
+            continue
         tension[e] = t
         force[i, 0] += t * ux
         force[i, 1] += t * uy
@@ -47,39 +56,17 @@ def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, t
 
 
 @njit(cache=True, fastmath=False)
-def integrate(x, v, force, inv_mass, gravity, in_cabin, cabin_force, cabin_mouth_x,
-              dt):
-    """Central difference (eq. 10-12) with the cabin's Coulomb resistance.
-
-    v(t+dt/2) = v(t-dt/2) + dt a(t); x(t+dt) = x(t) + dt v(t+dt/2). A node still in the
-    cabin loses up to dt*F/m of speed, never more than it has (friction cannot reverse a
-    velocity); it leaves the cabin once it is past the mouth, x > cabin_mouth_x.
-    """
+def integrate(x, v, force, inv_mass, gravity, dt):
+    """Central difference (eq. 10-12): v(t+dt/2) = v(t-dt/2) + dt a(t), x(t+dt) = x(t) + dt v."""
     for i in range(x.shape[0]):
-        vx = v[i, 0] + dt * (force[i, 0] * inv_mass[i] + gravity[0])
-        vy = v[i, 1] + dt * (force[i, 1] * inv_mass[i] + gravity[1])
-        vz = v[i, 2] + dt * (force[i, 2] * inv_mass[i] + gravity[2])
-        if in_cabin[i]:
-            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-            loss = dt * cabin_force[i] * inv_mass[i]
-            keep = 0.0 if loss >= speed else 1.0 - loss / speed
-            vx *= keep
-            vy *= keep
-            vz *= keep
-        v[i, 0] = vx
-        v[i, 1] = vy
-        v[i, 2] = vz
-        x[i, 0] += dt * vx
-        x[i, 1] += dt * vy
-        x[i, 2] += dt * vz
-        if in_cabin[i] and x[i, 0] > cabin_mouth_x:
-            in_cabin[i] = False
+        for k in range(3):
+            v[i, k] += dt * (force[i, k] * inv_mass[i] + gravity[k])
+            x[i, k] += dt * v[i, k]
 
 
 @njit(cache=True, fastmath=False)
-def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gravity,
-            in_cabin, cabin_force, cabin_mouth_x, dt, n_steps,
-            force, tension, tension_sum):
+def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
+            folded, unfold_force, gravity, dt, n_steps, force, tension, tension_sum):
     """Take `n_steps` steps of size `dt` in place.
 
     `tension` holds the last step's element tensions; `tension_sum` accumulates them (the
@@ -88,10 +75,11 @@ def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, gra
     """
     for _ in range(n_steps):
         force[:, :] = 0.0
-        truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, force, tension)
+        truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
+                     folded, unfold_force, dt, force, tension)
         for e in range(tension.shape[0]):
             tension_sum[e] += tension[e]
-        integrate(x, v, force, inv_mass, gravity, in_cabin, cabin_force, cabin_mouth_x, dt)
+        integrate(x, v, force, inv_mass, gravity, dt)
     for i in range(x.shape[0]):
         if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
                 and math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])

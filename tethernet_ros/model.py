@@ -29,13 +29,12 @@ class NetModel:
     x_ref: np.ndarray       # (n, 3) m, flat deployed reference layout
     mass: np.ndarray        # (n,) kg, lumped
     inv_mass: np.ndarray    # (n,) 1/kg
-    tether_length: np.ndarray  # (n,) m of tether lumped at each node (blocks: 0)
-    tether_surface: np.ndarray  # (n,) m^2, lumped diameter x length (blocks: 0)
     elem_i: np.ndarray      # (e,) int64
     elem_j: np.ndarray      # (e,) int64
     rest_length: np.ndarray  # (e,) m
     stiffness: np.ndarray   # (e,) N/m, EA / l0
     damping: np.ndarray     # (e,) N s/m, axial dashpot
+    reduced_mass: np.ndarray  # (e,) kg, m_i m_j / (m_i + m_j) of the end nodes
     elem_type: np.ndarray   # (e,) int8: MAIN, SIDE, TOWING
     block_nodes: np.ndarray  # (10,) int64, blocks 1..10 in the paper's numbering
     block_azimuth_rad: np.ndarray  # (10,)
@@ -133,17 +132,9 @@ def build_model(cfg: Config, seed: int) -> NetModel:
 
     n = len(x_ref)
     mass = np.zeros(n)
-    tether_length = np.zeros(n)
     np.add.at(mass, ei, elem_mass / 2)
     np.add.at(mass, ej, elem_mass / 2)
-    np.add.at(tether_length, ei, l0 / 2)
-    np.add.at(tether_length, ej, l0 / 2)
-    tether_surface = np.zeros(n)
-    np.add.at(tether_surface, ei, diam[kind] * l0 / 2)
-    np.add.at(tether_surface, ej, diam[kind] * l0 / 2)
     mass[block_nodes] += launch.block_mass_kg
-    tether_length[block_nodes] = 0.0
-    tether_surface[block_nodes] = 0.0
 
     reduced = mass[ei] * mass[ej] / (mass[ei] + mass[ej])
     damping = 2.0 * cfg.solver.damping_ratio * np.sqrt(stiffness * reduced)
@@ -172,8 +163,8 @@ def build_model(cfg: Config, seed: int) -> NetModel:
                  + [grid(0, j) for j in range(nv - 2, 0, -1)])
     return NetModel(
         x0=np.ascontiguousarray(x0), v0=v0, x_ref=x_ref, mass=mass, inv_mass=1.0 / mass,
-        tether_length=tether_length, tether_surface=tether_surface, elem_i=ei, elem_j=ej, rest_length=l0,
-        stiffness=stiffness, damping=damping, elem_type=kind, block_nodes=block_nodes,
+        elem_i=ei, elem_j=ej, rest_length=l0,
+        stiffness=stiffness, damping=damping, reduced_mass=reduced, elem_type=kind, block_nodes=block_nodes,
         block_azimuth_rad=azimuths, grid_shape=(nu, nv), centre_node=grid(nu // 2, nv // 2),
         index_nodes={'A': grid(0, nv // 2), 'B': grid(nu - 1, nv // 2),
                      'C': grid(nu // 2, 0), 'D': grid(nu // 2, nv - 1)},

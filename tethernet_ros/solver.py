@@ -37,10 +37,10 @@ class Solver:
         self.dt_s = requested if requested > 0 else cfg.solver.cfl_fraction * self.stable.dt_s
         self.x = model.x0.copy()
         self.v = model.v0.copy()
-        self.in_cabin = model.x0[:, 0] < 0.0
         launch = cfg.launch
-        self.cabin_force = launch.cabin_friction_n_per_m * model.tether_length
         self.force = np.zeros_like(self.x)
+        self.folded = np.ones(model.n_elements, dtype=np.bool_)
+        self.unfold_force = launch.unfold_resistance_n
         self.tension = np.zeros(model.n_elements)
         self.tension_sum = np.zeros(model.n_elements)
         self.steps = 0
@@ -55,7 +55,7 @@ class Solver:
         m = self.model
         finite = kernels.advance(
             self.x, self.v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length, m.stiffness,
-            m.damping, m.gravity, self.in_cabin, self.cabin_force, 0.0,
+            m.damping, m.reduced_mass, self.folded, self.unfold_force, m.gravity,
             self.dt_s, n_steps, self.force, self.tension, self.tension_sum)
         self.steps += n_steps
         if not finite:
