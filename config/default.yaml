@@ -20,14 +20,14 @@ tethernet_capture:
       block_mass_kg: 0.17
       speed_mps: 30.0
       angle_deg: 16.0
-      stowed_scale: 0.03
+      stowed_scale: 0.05
       stowed_jitter_m: 0.005
-      cabin_depth_m: 0.3
-      unfold_resistance_n: 0.1
+      cabin_depth_m: 0.4
+      unfold_resistance_n: 0.25
     solver:
       dt_s: 0.0
       cfl_fraction: 0.9
-      damping_ratio: 0.06
+      damping_ratio: 0.03
       duration_s: 4.0
       record_interval_s: 0.01
     environment:

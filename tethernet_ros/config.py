@@ -52,13 +52,13 @@ class LaunchConfig:
     block_mass_kg: float = spec(0.17, 1e-3, 100.0, 'mass of each of the ten towing blocks')
     speed_mps: float = spec(30.0, 0.0, 500.0, 'muzzle speed of each block')
     angle_deg: float = spec(16.0, 0.0, 89.0, 'angle between each block axis and the launch axis')
-    stowed_scale: float = spec(0.03, 1e-3, 0.5, 'stowed state: the flat deployed layout scaled '
+    stowed_scale: float = spec(0.05, 1e-3, 0.5, 'stowed state: the flat deployed layout scaled '
                                'by this factor about the net centre')
     stowed_jitter_m: float = spec(5e-3, 0.0, 0.1, 'stowed state: sd of the seeded Gaussian '
                                   'perturbation of every net node')
-    cabin_depth_m: float = spec(0.3, 0.0, 10.0, 'depth of the net cabin: the stowed net is a '
+    cabin_depth_m: float = spec(0.4, 0.0, 10.0, 'depth of the net cabin: the stowed net is a '
                                 'cone, its perimeter at the mouth, its centre this deep')
-    unfold_resistance_n: float = spec(0.1, 0.0, 100.0, 'Coulomb force with which a folded '
+    unfold_resistance_n: float = spec(0.25, 0.0, 100.0, 'Coulomb force with which a folded '
                                       'tether element resists unfolding, until first taut')
 
 
@@ -66,7 +66,7 @@ class LaunchConfig:
 class SolverConfig:
     dt_s: float = spec(0.0, 0.0, 0.1, 'time step; 0 = cfl_fraction x the computed stable step')
     cfl_fraction: float = spec(0.9, 0.01, 1.0, 'fraction of the stable step used when dt_s is 0')
-    damping_ratio: float = spec(0.06, 0.0, 1.0, 'axial dashpot of each taut element, as a '
+    damping_ratio: float = spec(0.03, 0.0, 1.0, 'axial dashpot of each taut element, as a '
                                 'fraction of critical damping of its own mode')
     duration_s: float = spec(4.0, 0.01, 600.0, 'simulated time of a run')
     record_interval_s: float = spec(0.01, 1e-4, 1.0, 'sampling interval of the time series')
