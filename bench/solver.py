@@ -18,10 +18,9 @@ import numpy_reference  # noqa: E402
 
 from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.model import build_model  # noqa: E402
-from tethernet_ros.solver import Solver  # noqa: E402
+from tethernet_ros.solver import Solver, steps_per_interval  # noqa: E402
 
 REPEATS = 5
-SIM_S = 1.0
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
 
 
@@ -31,13 +30,17 @@ def _solver(subdivisions: int) -> Solver:
 
 
 def kernel_row(subdivisions: int) -> dict:
+    """A whole deployment (solver.duration_s), stepped as `simulate` does, without recording."""
     times = []
     for _ in range(REPEATS):
         s = _solver(subdivisions)
-        steps = int(round(SIM_S / s.dt_s))
+        cfg = load_config(CONFIG)
+        stride = steps_per_interval(s.dt_s, cfg.solver.record_interval_s)
+        chunks = int(round(cfg.solver.duration_s / (stride * s.dt_s)))
         t0 = time.perf_counter()
-        s.advance(steps)
-        times.append((time.perf_counter() - t0) / (steps * s.dt_s))
+        for _ in range(chunks):
+            s.advance(stride)
+        times.append((time.perf_counter() - t0) / (chunks * stride * s.dt_s))
     wall = statistics.median(times)
     steps_per_sim_s = 1.0 / s.dt_s
     return {'subdivisions': subdivisions, 'contact': False, 'elements': s.model.n_elements,
@@ -83,7 +86,7 @@ def main() -> None:
     kernels.warm_up()
     rows = [kernel_row(n) for n in (1, 2, 4)]
     ref = [numpy_row(r['subdivisions'], r) for r in rows]
-    print(json.dumps({'benchmark': 'solver', 'repeats': REPEATS, 'sim_s_per_repeat': SIM_S,
+    print(json.dumps({'benchmark': 'solver', 'repeats': REPEATS, 'config': CONFIG.name,
                       'threads': 1, 'python': platform.python_version(),
                       'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref},
                      indent=2))

@@ -14,9 +14,9 @@ from tethernet_ros.solver import Solver
 def _advance(x, v, inv_mass, ei, ej, l0, k, c, gravity, n_steps, dt):
     force = np.zeros_like(x)
     tension = np.zeros(len(ei))
-    ok = kernels.advance(x, v, inv_mass, ei, ej, l0, k, c, np.ones(len(ei)),
-                         np.zeros(len(ei), np.bool_), 0.0, gravity, dt, n_steps,
-                         force, tension, np.zeros(len(ei)))
+    ok = kernels.advance(x, v, inv_mass, ei.astype(np.uint64), ej.astype(np.uint64), l0, k, c,
+                         np.ones(len(ei)), np.zeros(len(ei), np.bool_), 0.0, gravity, dt,
+                         n_steps, force, tension)
     assert ok
     return tension
 

@@ -1,6 +1,7 @@
 """numba nopython kernels of the truss solver: arrays in, arrays written in place.
 
-No I/O, no globals; the caller owns the loop and the recording.
+No I/O, no globals; the caller owns the loop and the recording. Element node indices are
+unsigned (np.uint64): numba then skips the negative-index wraparound on every gather.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, boundscheck=False)
 def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass, folded,
                  unfold_force, dt, force, tension):
     """Add tether forces to `force` (n, 3); write `tension` (e,) in N.
@@ -26,73 +27,111 @@ def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_
         dx = x[j, 0] - x[i, 0]
         dy = x[j, 1] - x[i, 1]
         dz = x[j, 2] - x[i, 2]
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        stretch = length - rest_length[e]
-        tension[e] = 0.0
-        if stretch <= 0.0 and not folded[e] or length < 1e-12:
-            continue
-        inv = 1.0 / length
-        ux = dx * inv
-        uy = dy * inv
-        uz = dz * inv
-        rate = ((v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
-                + (v[j, 2] - v[i, 2]) * uz)
-        if stretch > 0.0:
-            folded[e] = False
-            t = stiffness[e] * stretch + damping[e] * rate
+        length_sq = dx * dx + dy * dy + dz * dz
+        l0 = rest_length[e]
+        t = 0.0
+        inv = 0.0
+        if length_sq > l0 * l0:
+            length = math.sqrt(length_sq)
+            inv = 1.0 / length
+            if folded[e]:
+                folded[e] = False
+            rate = ((v[j, 0] - v[i, 0]) * dx + (v[j, 1] - v[i, 1]) * dy
+                    + (v[j, 2] - v[i, 2]) * dz) * inv
+            t = stiffness[e] * (length - l0) + damping[e] * rate
             if t < 0.0:
                 t = 0.0
-        elif rate > 0.0:
-            t = min(unfold_force, reduced_mass[e] * rate / dt)
-        else:
-            continue
+        elif folded[e] and length_sq > 1e-24:
+            inv = 1.0 / math.sqrt(length_sq)
+            rate = ((v[j, 0] - v[i, 0]) * dx + (v[j, 1] - v[i, 1]) * dy
+                    + (v[j, 2] - v[i, 2]) * dz) * inv
+            if rate > 0.0:
+                t = min(unfold_force, reduced_mass[e] * rate / dt)
         tension[e] = t
-        force[i, 0] += t * ux
-        force[i, 1] += t * uy
-        force[i, 2] += t * uz
-        force[j, 0] -= t * ux
-        force[j, 1] -= t * uy
-        force[j, 2] -= t * uz
+        if t > 0.0:
+            s = t * inv
+            fx = s * dx
+            fy = s * dy
+            fz = s * dz
+            force[i, 0] += fx
+            force[i, 1] += fy
+            force[i, 2] += fz
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            force[j, 2] -= fz
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, boundscheck=False)
 def integrate(x, v, force, inv_mass, gravity, dt):
-    """Central difference (eq. 10-12): v(t+dt/2) = v(t-dt/2) + dt a(t), x(t+dt) = x(t) + dt v."""
-    for i in range(x.shape[0]):
-        for k in range(3):
-            v[i, k] += dt * (force[i, k] * inv_mass[i] + gravity[k])
-            x[i, k] += dt * v[i, k]
+    """Central difference (eq. 10-12): v(t+dt/2) = v(t-dt/2) + dt a(t), x(t+dt) = x(t) + dt v.
 
-
-@njit(cache=True, fastmath=False)
-def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
-            folded, unfold_force, gravity, dt, n_steps, force, tension, tension_sum):
-    """Take `n_steps` steps of size `dt` in place.
-
-    `tension` holds the last step's element tensions; `tension_sum` accumulates them (the
-    caller divides by n_steps for a box-filtered tension). Returns False as soon as the
-    state is no longer finite.
+    Consumes `force`: it is zeroed for the next step.
     """
-    for _ in range(n_steps):
-        force[:, :] = 0.0
-        truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
-                     folded, unfold_force, dt, force, tension)
-        for e in range(tension.shape[0]):
-            tension_sum[e] += tension[e]
-        integrate(x, v, force, inv_mass, gravity, dt)
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
     for i in range(x.shape[0]):
-        if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
-                and math.isfinite(v[i, 0]) and math.isfinite(v[i, 1])
-                and math.isfinite(v[i, 2])):
+        im = inv_mass[i]
+        vx = v[i, 0] + dt * (force[i, 0] * im + gx)
+        vy = v[i, 1] + dt * (force[i, 1] * im + gy)
+        vz = v[i, 2] + dt * (force[i, 2] * im + gz)
+        v[i, 0] = vx
+        v[i, 1] = vy
+        v[i, 2] = vz
+        x[i, 0] += dt * vx
+        x[i, 1] += dt * vy
+        x[i, 2] += dt * vz
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+        force[i, 2] = 0.0
+
+
+@njit(cache=True, boundscheck=False)
+def all_finite(a):
+    for value in a.flat:
+        if not math.isfinite(value):
             return False
     return True
+
+
+@njit(cache=True, boundscheck=False)
+def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
+            folded, unfold_force, gravity, dt, n_steps, force, tension):
+    """Take `n_steps` steps of size `dt` in place; `force` must be zero on entry (and is on
+    exit). `tension` holds the last step's element tensions. Returns False if the state is no
+    longer finite.
+    """
+    for _ in range(n_steps):
+        truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
+                     folded, unfold_force, dt, force, tension)
+        integrate(x, v, force, inv_mass, gravity, dt)
+    return all_finite(x) and all_finite(v)
+
+
+@njit(cache=True, boundscheck=False)
+def energies(x, v, mass, elem_i, elem_j, rest_length, stiffness, gravity, x_ref):
+    """(kinetic, elastic, gravitational) energy in J; potential relative to x_ref."""
+    kinetic = 0.0
+    potential = 0.0
+    for i in range(x.shape[0]):
+        kinetic += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+        for k in range(3):
+            potential -= mass[i] * gravity[k] * (x[i, k] - x_ref[i, k])
+    elastic = 0.0
+    for e in range(elem_i.shape[0]):
+        i = elem_i[e]
+        j = elem_j[e]
+        length = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                           + (x[j, 2] - x[i, 2]) ** 2)
+        if length > rest_length[e]:
+            elastic += 0.5 * stiffness[e] * (length - rest_length[e]) ** 2
+    return kinetic, elastic, potential
 
 
 def warm_up() -> None:
     """Compile (or load from cache) the kernels on a two-node problem."""
     x = np.zeros((2, 3))
     x[1, 0] = 1.1
-    v = np.zeros((2, 3))
-    f = np.zeros((2, 3))
-    advance(x, v, np.ones(2), np.array([0], np.int64), np.array([1], np.int64), np.ones(1),
-            np.ones(1), np.zeros(1), np.zeros(3), np.zeros(2, np.bool_), np.zeros(2), 0.0, 1e-3, 1, f, np.zeros(1), np.zeros(1))
+    advance(x, np.zeros((2, 3)), np.ones(2), np.array([0], np.uint64),
+            np.array([1], np.uint64), np.ones(1), np.ones(1), np.zeros(1), np.ones(1),
+            np.ones(1, np.bool_), 0.0, np.zeros(3), 1e-3, 1, np.zeros((2, 3)), np.zeros(1))
+    energies(x, np.zeros((2, 3)), np.ones(2), np.array([0], np.uint64), np.array([1], np.uint64),
+             np.ones(1), np.ones(1), np.zeros(3), x)

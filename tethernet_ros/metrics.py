@@ -85,13 +85,19 @@ def deployment_indices(time_s: np.ndarray, series: dict[str, np.ndarray],
     }
 
 
-def peak_tensions(model: NetModel, mean_tension: np.ndarray) -> dict[str, float]:
-    """Peak over time of the largest box-filtered element tension of each tether type.
+def peak_tensions(model: NetModel, time_s: np.ndarray, tension: np.ndarray
+                  ) -> tuple[dict[str, float], dict[str, float]]:
+    """Largest element tension of each tether type over the frames, and when it occurred.
 
-    mean_tension: (T, e) N, each row the tension averaged over one record interval.
+    tension: (T, e) N, instantaneous element tensions sampled every record interval (no
+    averaging; ringing between frames is not seen).
     """
-    return {name: float(mean_tension[:, model.elem_type == code].max(initial=0.0))
-            for code, name in enumerate(TETHER_TYPES)}
+    peak, when = {}, {}
+    for code, name in enumerate(TETHER_TYPES):
+        per_frame = tension[:, model.elem_type == code].max(axis=1, initial=0.0)
+        k = int(np.argmax(per_frame))
+        peak[name], when[name] = float(per_frame[k]), float(time_s[k])
+    return peak, when
 
 
 def block_speeds(model: NetModel, velocities: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ class NetModel:
     stiffness: np.ndarray   # (e,) N/m, EA / l0
     damping: np.ndarray     # (e,) N s/m, axial dashpot
     reduced_mass: np.ndarray  # (e,) kg, m_i m_j / (m_i + m_j) of the end nodes
+    mass_per_element: np.ndarray  # (e,) kg, the tether mass of each element
     elem_type: np.ndarray   # (e,) int8: MAIN, SIDE, TOWING
     block_nodes: np.ndarray  # (10,) int64, blocks 1..10 in the paper's numbering
     block_azimuth_rad: np.ndarray  # (10,)
@@ -164,7 +165,7 @@ def build_model(cfg: Config, seed: int) -> NetModel:
     return NetModel(
         x0=np.ascontiguousarray(x0), v0=v0, x_ref=x_ref, mass=mass, inv_mass=1.0 / mass,
         elem_i=ei, elem_j=ej, rest_length=l0,
-        stiffness=stiffness, damping=damping, reduced_mass=reduced, elem_type=kind, block_nodes=block_nodes,
+        stiffness=stiffness, damping=damping, reduced_mass=reduced, mass_per_element=elem_mass, elem_type=kind, block_nodes=block_nodes,
         block_azimuth_rad=azimuths, grid_shape=(nu, nv), centre_node=grid(nu // 2, nv // 2),
         index_nodes={'A': grid(0, nv // 2), 'B': grid(nu - 1, nv // 2),
                      'C': grid(nu // 2, 0), 'D': grid(nu // 2, nv - 1)},

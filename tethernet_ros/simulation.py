@@ -27,12 +27,13 @@ class RunResult:
     time_s: np.ndarray        # (T,)
     positions: np.ndarray     # (T, n, 3) m
     velocities: np.ndarray    # (T, n, 3) m/s
-    mean_tension: np.ndarray  # (T, e) N, box-filtered over each interval
+    tension: np.ndarray       # (T, e) N, element tensions at each frame
     energy: dict[str, np.ndarray]
     momentum: np.ndarray      # (T, 3) kg m/s
     series: dict[str, np.ndarray]
     indices: dict
     peak_tension_n: dict[str, float]
+    peak_tension_time_s: dict[str, float]
     wall_s: float
 
     def summary(self) -> dict:
@@ -40,6 +41,7 @@ class RunResult:
         speeds = block_speeds(self.model, self.velocities)
         k = int(np.argmax(self.series['area_m2']))
         return {**self.indices, 'peak_tension_n': self.peak_tension_n,
+                'peak_tension_time_s': self.peak_tension_time_s,
                 'block_speed_at_max_area_mps': [round(float(s), 3) for s in speeds[k]],
                 'stable_dt_s': self.stable_dt_s, 'element_wave_dt_s': self.element_wave_dt_s,
                 'dt_s': self.dt_s, 'elements': self.model.n_elements,
@@ -56,13 +58,14 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     n_frames = int(round(cfg.solver.duration_s / (stride * solver.dt_s))) + 1
     pos = np.empty((n_frames, model.n_nodes, 3))
     vel = np.empty_like(pos)
-    tension = np.zeros((n_frames, model.n_elements))
+    tension = np.empty((n_frames, model.n_elements))
     momentum = np.empty((n_frames, 3))
     energy = {k: np.empty(n_frames) for k in ('kinetic_j', 'elastic_j', 'potential_j',
                                               'total_j')}
 
     def record(k: int) -> None:
-        pos[k], vel[k], momentum[k] = solver.x, solver.v, solver.momentum()
+        pos[k], vel[k], tension[k] = solver.x, solver.v, solver.tension
+        momentum[k] = solver.momentum()
         for key, value in solver.energy().items():
             energy[key][k] = value
 
@@ -70,7 +73,6 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     record(0)
     for k in range(1, n_frames):
         solver.advance(stride)
-        tension[k] = solver.take_mean_tension(stride)
         record(k)
         if progress is not None:
             progress(stride * solver.dt_s)
@@ -78,12 +80,13 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     t = np.arange(n_frames) * stride * solver.dt_s
     series = geometry_series(model, pos)
     nominal = cfg.net.length_m * cfg.net.width_m
+    peak, peak_time = peak_tensions(model, t, tension)
     return RunResult(
         config=cfg, seed=seed, model=model, dt_s=solver.dt_s, stable_dt_s=solver.stable.dt_s,
         element_wave_dt_s=solver.stable.element_wave_dt_s, time_s=t, positions=pos,
-        velocities=vel, mean_tension=tension, energy=energy, momentum=momentum, series=series,
-        indices=deployment_indices(t, series, nominal), peak_tension_n=peak_tensions(model, tension),
-        wall_s=wall)
+        velocities=vel, tension=tension, energy=energy, momentum=momentum, series=series,
+        indices=deployment_indices(t, series, nominal), peak_tension_n=peak,
+        peak_tension_time_s=peak_time, wall_s=wall)
 
 
 def ensemble_seeds(seed: int, n: int) -> list[int]:

@@ -26,7 +26,8 @@ class Solver:
     def __init__(self, model: NetModel, cfg: Config, *, dt_s: float | None = None,
                  allow_unstable: bool = False):
         self.model = model
-        self.stable: StableStep = stable_step(model, cfg.solver.damping_ratio,
+        self.stable: StableStep = stable_step(model, cfg.launch.block_mass_kg,
+                                              cfg.solver.damping_ratio,
                                               element_wave_speed(cfg, model))
         requested = cfg.solver.dt_s if dt_s is None else dt_s
         if requested > self.stable.dt_s and not allow_unstable:
@@ -37,12 +38,12 @@ class Solver:
         self.dt_s = requested if requested > 0 else cfg.solver.cfl_fraction * self.stable.dt_s
         self.x = model.x0.copy()
         self.v = model.v0.copy()
-        launch = cfg.launch
         self.force = np.zeros_like(self.x)
         self.folded = np.ones(model.n_elements, dtype=np.bool_)
-        self.unfold_force = launch.unfold_resistance_n
+        self.unfold_force = cfg.launch.unfold_resistance_n
         self.tension = np.zeros(model.n_elements)
-        self.tension_sum = np.zeros(model.n_elements)
+        self._elem_i = model.elem_i.astype(np.uint64)  # unsigned: no wraparound checks
+        self._elem_j = model.elem_j.astype(np.uint64)
         self.steps = 0
         self.initial_energy = self.energy()['total_j']
 
@@ -54,9 +55,9 @@ class Solver:
         """Take n_steps; raise DivergenceError on a non-finite state or runaway energy."""
         m = self.model
         finite = kernels.advance(
-            self.x, self.v, m.inv_mass, m.elem_i, m.elem_j, m.rest_length, m.stiffness,
+            self.x, self.v, m.inv_mass, self._elem_i, self._elem_j, m.rest_length, m.stiffness,
             m.damping, m.reduced_mass, self.folded, self.unfold_force, m.gravity,
-            self.dt_s, n_steps, self.force, self.tension, self.tension_sum)
+            self.dt_s, n_steps, self.force, self.tension)
         self.steps += n_steps
         if not finite:
             raise DivergenceError(f'solver diverged at t = {self.time_s:.4f} s: non-finite '
@@ -69,21 +70,12 @@ class Solver:
                 f'{ENERGY_RUNAWAY_FACTOR:g}x the initial {self.initial_energy:.4g} J',
                 time_s=self.time_s)
 
-    def take_mean_tension(self, n_steps: int) -> np.ndarray:
-        """Element tension averaged over the last n_steps (box filter); resets the sum."""
-        mean = self.tension_sum / max(n_steps, 1)
-        self.tension_sum[:] = 0.0
-        return mean
-
     def energy(self) -> dict[str, float]:
         """Kinetic (half-step velocities), elastic and gravitational energy in J."""
         m = self.model
-        kinetic = 0.5 * float(np.sum(m.mass * np.einsum('ij,ij->i', self.v, self.v)))
-        d = self.x[m.elem_j] - self.x[m.elem_i]
-        stretch = np.maximum(np.sqrt(np.einsum('ij,ij->i', d, d)) - m.rest_length, 0.0)
-        elastic = 0.5 * float(np.sum(m.stiffness * stretch ** 2))
-        potential = -float(np.sum(m.mass * (self.x @ m.gravity)))
-        potential -= -float(np.sum(m.mass * (m.x0 @ m.gravity)))
+        kinetic, elastic, potential = kernels.energies(
+            self.x, self.v, m.mass, self._elem_i, self._elem_j, m.rest_length, m.stiffness,
+            m.gravity, m.x0)
         return {'kinetic_j': kinetic, 'elastic_j': elastic, 'potential_j': potential,
                 'total_j': kinetic + elastic + potential}
 
