@@ -85,3 +85,15 @@ def test_cli_refused_dt_exits_2(capsys):
     assert main(['simulate', '--set', 'solver.dt_s=0.05']) == 2
     err = capsys.readouterr().err
     assert 'exceeds the stable step' in err
+
+
+def test_builtin_defaults_are_config_default_yaml():
+    assert load_config(CONFIG_DIR / 'default.yaml') == Config()
+
+
+def test_readme_config_reference_is_generated_from_the_schema():
+    from tethernet_ros.config import reference_markdown
+    readme = (CONFIG_DIR.parent / 'README.md').read_text()
+    block = readme.split('<!-- config-reference:start -->\n')[1].split(
+        '<!-- config-reference:end -->')[0]
+    assert block == reference_markdown()

@@ -143,3 +143,17 @@ def test_divergence_is_detected(paper_config_path):
         for _ in range(200):
             s.advance(10)
     assert err.value.time_s > 0
+
+
+def test_halving_the_step_changes_little(paper_config_path):
+    """Time-step convergence: 0.9 and 0.45 of the stable step agree on energy and shape."""
+    results = []
+    for fraction in (0.9, 0.45):
+        cfg = load_config(paper_config_path, [f'solver.cfl_fraction={fraction}'])
+        s = Solver(build_model(cfg, 0), cfg)
+        s.advance(int(round(1.6 / s.dt_s)))
+        span = np.ptp(s.x[:, 1])
+        results.append((s.energy()['total_j'], span))
+    (e1, span1), (e2, span2) = results
+    assert e1 == pytest.approx(e2, rel=0.01)
+    assert span1 == pytest.approx(span2, rel=0.02)

@@ -121,6 +121,8 @@ def describe_range(key: str) -> str:
     meta = FIELDS[key].metadata
     if meta['choices']:
         return 'one of ' + ', '.join(map(str, meta['choices']))
+    if isinstance(FIELDS[key].default, int):
+        return f"[{meta['lo']}, {meta['hi']}]"
     return f"[{meta['lo']:g}, {meta['hi']:g}]"
 
 
@@ -227,6 +229,15 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
         key, value = parse_override(text)
         values[key] = validate_value(key, value)
     return _build(values)
+
+
+def reference_markdown() -> str:
+    """The config reference table (README), generated from the schema."""
+    lines = ['| key | default | allowed | meaning |', '|---|---|---|---|']
+    for key, f in FIELDS.items():
+        default = f'{f.default:g}' if isinstance(f.default, float) else f'{f.default}'
+        lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} |")
+    return '\n'.join(lines) + '\n'
 
 
 def dump_params_file(cfg: Config) -> str:

@@ -25,7 +25,7 @@ def deployment_panels(results: Sequence[RunResult], path: Path) -> Path:
     for ax, (key, label, ref_max) in zip(axes.flat, panels):
         for k, res in enumerate(results):
             ax.plot(res.time_s, res.series[key], lw=1.0, alpha=0.8,
-                    label=f'seed {res.seed}' if k < 8 else None)
+                    label=f'seed {res.seed}' if k < 8 and key == 'launch_distance_m' else None)
         if ref_max is not None:
             ax.axhline(ref_max, color='k', ls='--', lw=0.8, label='paper maximum')
         ax.axvline(ref['time_of_max_area_s'], color='grey', ls=':', lw=0.8)

@@ -1,0 +1,65 @@
+"""The `tethernet simulate` command: JSON contract, outputs, progress, exit codes."""
+import csv
+import json
+import os
+import subprocess
+import sys
+
+from conftest import CONFIG_DIR
+
+REQUIRED = ['max_long_side_m', 'max_short_side_m', 'max_area_m2', 'time_of_max_area_s',
+            'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2',
+            'peak_tension_n', 'stable_dt_s', 'dt_s', 'elements', 'wall_s']
+
+
+def _run(*args, **kw):
+    return subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'simulate', *args],
+                          capture_output=True, text=True, **kw)
+
+
+def test_json_single_run_has_the_contract_keys():
+    proc = _run('--config', str(CONFIG_DIR / 'paper_deployment.yaml'), '--json',
+                '--set', 'solver.duration_s=2.5')
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(REQUIRED) <= set(out)
+    assert set(out['peak_tension_n']) == {'main', 'side', 'towing'}
+    assert out['elements'] == 440 and 0 < out['dt_s'] <= out['stable_dt_s']
+    assert len(out['shape_preserving_m']) == 2
+
+
+def test_json_ensemble_gives_statistics(tmp_path):
+    proc = _run('--config', str(CONFIG_DIR / 'paper_deployment.yaml'), '--json',
+                '--ensemble', '3', '--seed', '5', '--out', str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out['ensemble'] == 3 and len(out['seeds']) == 3
+    for key in ('max_area_m2', 'deployment_distance_m', 'wall_s'):
+        assert set(out[key]) >= {'mean', 'sd', 'min', 'max'}
+        assert out[key]['min'] <= out[key]['mean'] <= out[key]['max']
+    assert set(out['peak_tension_n']['main']) >= {'mean', 'sd', 'min', 'max'}
+    assert (tmp_path / 'fig15_deployment.png').stat().st_size > 10_000
+    assert json.loads((tmp_path / 'summary.json').read_text()) == out
+    series = sorted(tmp_path.glob('timeseries_seed*.csv'))
+    assert len(series) == 3
+    with series[0].open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[0]['time_s']) == 0.0 and len(rows) > 300
+    areas = [float(r['area_m2']) for r in rows]
+    assert out['max_area_m2']['min'] * 0.999 <= max(areas) <= out['max_area_m2']['max'] * 1.001
+
+
+def test_progress_bar_goes_to_stderr_for_long_runs():
+    """The bar appears after one second of work: this run takes several."""
+    env = {**os.environ, 'TQDM_MININTERVAL': '0'}
+    proc = _run('--json', '--set', 'net.subdivisions=4', '--set', 'solver.duration_s=25',
+                env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert 'sim-s' in proc.stderr
+    json.loads(proc.stdout)  # stdout stays one JSON object
+
+
+def test_missing_config_file_is_a_clear_error(tmp_path):
+    proc = _run('--config', str(tmp_path / 'nope.yaml'))
+    assert proc.returncode == 2
+    assert 'cannot read config' in proc.stderr and 'Traceback' not in proc.stderr
