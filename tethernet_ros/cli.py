@@ -37,23 +37,30 @@ def _parser() -> argparse.ArgumentParser:
 
 def _fmt(value) -> str:
     if isinstance(value, dict) and 'mean' in value:
-        return f"{value['mean']:.2f} +- {value['sd']:.2f} [{value['min']:.2f}, {value['max']:.2f}]"
+        return f"{value['mean']:.4g} +- {value['sd']:.2g} [{value['min']:.4g}, {value['max']:.4g}]"
+    if isinstance(value, dict):
+        return ', '.join(f'{k} {_fmt(v)}' for k, v in value.items())
     if isinstance(value, float):
-        return f'{value:.3f}'
+        return f'{value:.4g}'
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(_fmt(v) for v in value) + ']'
+        return ' to '.join(_fmt(v) for v in value)
     return str(value)
 
 
 def _print_table(summary: dict) -> None:
     rows = ['max_long_side_m', 'max_short_side_m', 'max_area_m2', 'time_of_max_area_s',
-            'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2']
-    print(f"{'index':28s} {'this run':44s} paper")
+            'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2',
+            'rebound_time_s']
+    print(f"{'index':24s} {'this run':46s} paper")
     for key in rows:
-        print(f'{key:28s} {_fmt(summary.get(key)):44s} {_fmt(PAPER_BASELINE.get(key))}')
-    print(f"{'peak_tension_n':28s} {_fmt(summary['peak_tension_n'])}")
-    print(f"dt {_fmt(summary['dt_s'])} s (stable {_fmt(summary['stable_dt_s'])} s), "
-          f"{_fmt(summary['elements'])} elements, wall {_fmt(summary['wall_s'])} s")
+        print(f'{key:24s} {_fmt(summary.get(key)):46s} {_fmt(PAPER_BASELINE.get(key, "-"))}')
+    for kind, peak in summary['peak_tension_n'].items():
+        print(f"{'peak tension ' + kind + ' (N)':24s} {_fmt(peak):46s} "
+              f"{_fmt(PAPER_BASELINE['peak_tension_n'][kind])}")
+    mean = lambda v: v['mean'] if isinstance(v, dict) else v  # noqa: E731
+    print(f"dt {mean(summary['dt_s']) * 1e3:.4g} ms (stable {mean(summary['stable_dt_s']) * 1e3:.4g}"
+          f" ms), {mean(summary['elements']):.0f} elements, "
+          f"{summary.get('ensemble', 1)} run(s), solver wall {mean(summary['wall_s']):.3g} s per run")
 
 
 def cmd_simulate(args) -> int:
@@ -66,8 +73,9 @@ def cmd_simulate(args) -> int:
     n = cfg.run.ensemble
     seeds = [cfg.run.seed] if n == 1 else ensemble_seeds(cfg.run.seed, n)
     results = []
-    with tqdm(total=round(n * cfg.solver.duration_s, 3), unit='sim-s', delay=1.0,
-              file=sys.stderr, desc='simulate', leave=False) as bar:
+    with tqdm(total=n * cfg.solver.duration_s, delay=1.0, file=sys.stderr, desc='simulate',
+              leave=False, bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} '
+              'sim-s [{elapsed}<{remaining}]') as bar:
         for seed in seeds:
             results.append(simulate(cfg, seed=seed, progress=bar.update))
     summaries = [r.summary() for r in results]
