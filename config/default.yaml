@@ -30,6 +30,33 @@ tethernet_capture:
       damping_ratio: 0.03
       duration_s: 4.0
       record_interval_s: 0.01
+    contact:
+      self_enabled: false
+      friction: 0.2
+      skin_m: 0.01
+      horizon_s: 0.01
+    target:
+      enabled: false
+      distance_m: 40.0
+      offset_y_m: 0.0
+      offset_z_m: 0.0
+      body_x_m: 2.0
+      body_y_m: 2.0
+      body_z_m: 3.0
+      mass_kg: 1500.0
+      wings_enabled: true
+      wing_gap_m: 3.0
+      wing_span_m: 6.0
+      wing_width_m: 2.0
+      wing_thickness_m: 0.05
+      spin_axis_x: 0.0
+      spin_axis_y: 0.0
+      spin_axis_z: 1.0
+      spin_rate_deg_s: 15.0
+      friction: 0.3
+    capture:
+      wrap_blocks: 8
+      wrap_contact_s: 0.5
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0

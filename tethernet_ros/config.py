@@ -73,6 +73,44 @@ class SolverConfig:
 
 
 @dataclass(frozen=True)
+class ContactConfig:
+    self_enabled: bool = spec(False, doc='tether-tether contact (eq. 3-9)')
+    friction: float = spec(0.2, 0.0, 2.0, 'Coulomb coefficient between tethers (eq. 8)')
+    skin_m: float = spec(0.01, 1e-4, 1.0, 'Verlet skin of the candidate list')
+    horizon_s: float = spec(0.01, 0.0, 1.0, 'candidate boxes also grow by each node\'s speed '
+                            'relative to the net times this; longer: fewer rebuilds, more pairs')
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    enabled: bool = spec(False, doc='the rotating target body (and its contact with the net)')
+    distance_m: float = spec(40.0, 1.0, 1000.0, 'target centre down range along the launch axis')
+    offset_y_m: float = spec(0.0, -100.0, 100.0, 'target centre offset along y (miss distance)')
+    offset_z_m: float = spec(0.0, -100.0, 100.0, 'target centre offset along z')
+    body_x_m: float = spec(2.0, 0.1, 50.0, 'main body size along x (launch axis) at t = 0')
+    body_y_m: float = spec(2.0, 0.1, 50.0, 'main body size along y (net long side)')
+    body_z_m: float = spec(3.0, 0.1, 50.0, 'main body size along z; the wings extend along z')
+    mass_kg: float = spec(1500.0, 1.0, 1e6, 'target mass (inertia: a uniform solid body box)')
+    wings_enabled: bool = spec(True, doc='two solar wings, one beyond each z face')
+    wing_gap_m: float = spec(3.0, 0.0, 50.0, 'yoke: from the body face to the wing root')
+    wing_span_m: float = spec(6.0, 0.1, 100.0, 'length of each wing along z')
+    wing_width_m: float = spec(2.0, 0.1, 50.0, 'width of each wing along y')
+    wing_thickness_m: float = spec(0.05, 0.001, 5.0, 'thickness of each wing along x')
+    spin_axis_x: float = spec(0.0, -1.0, 1.0, 'initial spin axis, x component (normalised)')
+    spin_axis_y: float = spec(0.0, -1.0, 1.0, 'initial spin axis, y component')
+    spin_axis_z: float = spec(1.0, -1.0, 1.0, 'initial spin axis, z component')
+    spin_rate_deg_s: float = spec(15.0, 0.0, 360.0, 'initial spin rate')
+    friction: float = spec(0.3, 0.0, 2.0, 'Coulomb coefficient tether-target (eq. 8)')
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    wrap_blocks: int = spec(8, 1, 10, 'wrapped: at least this many blocks behind the body\'s far '
+                            'face ...')
+    wrap_contact_s: float = spec(0.5, 0.0, 60.0, '... while net-body contact has lasted this long')
+
+
+@dataclass(frozen=True)
 class EnvironmentConfig:
     gravity_mps2: float = spec(0.0, 0.0, 30.0, 'gravity; 0 in space, 9.81 for the ground test')
     elevation_deg: float = spec(90.0, -90.0, 90.0, 'launch axis elevation above the horizon '
@@ -90,6 +128,9 @@ class Config:
     net: NetConfig = field(default_factory=NetConfig)
     launch: LaunchConfig = field(default_factory=LaunchConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
@@ -119,6 +160,8 @@ FIELDS: dict[str, dataclasses.Field] = {f'{s}.{f.name}': f for s, f in _fields()
 
 def describe_range(key: str) -> str:
     meta = FIELDS[key].metadata
+    if isinstance(FIELDS[key].default, bool):
+        return 'true or false'
     if meta['choices']:
         return 'one of ' + ', '.join(map(str, meta['choices']))
     if isinstance(FIELDS[key].default, int):
@@ -168,6 +211,10 @@ def _check_consistency(cfg: Config) -> None:
         raise ConfigError(f'net.block_circle_diameter_m = {net.block_circle_diameter_m:g}: must '
                           f'exceed the net diagonal {2 * half_diag:.3f} m so every towing tether '
                           'has a positive length')
+    t = cfg.target
+    if t.spin_axis_x == t.spin_axis_y == t.spin_axis_z == 0.0:
+        raise ConfigError('target.spin_axis_x/y/z = 0, 0, 0: the spin axis needs a non-zero '
+                          'component, each in [-1, 1]')
     if cfg.solver.record_interval_s > cfg.solver.duration_s:
         raise ConfigError(f'solver.record_interval_s = {cfg.solver.record_interval_s:g}: must not '
                           f'exceed solver.duration_s = {cfg.solver.duration_s:g}')
@@ -235,7 +282,8 @@ def reference_markdown() -> str:
     """The config reference table (README), generated from the schema."""
     lines = ['| key | default | allowed | meaning |', '|---|---|---|---|']
     for key, f in FIELDS.items():
-        default = f'{f.default:g}' if isinstance(f.default, float) else f'{f.default}'
+        default = (f'{f.default:g}' if isinstance(f.default, float)
+                   else str(f.default).lower() if isinstance(f.default, bool) else f'{f.default}')
         lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} |")
     return '\n'.join(lines) + '\n'
 

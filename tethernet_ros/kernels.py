@@ -10,6 +10,10 @@ import math
 import numpy as np
 from numba import njit
 
+from .contact import (P_HORIZON, P_MU, P_SKIN, S_REBUILDS, S_STEPS, build_pairs,
+                      needs_rebuild, node_budgets, self_contact)
+from .target import integrate_target, target_contact
+
 
 @njit(cache=True, boundscheck=False)
 def truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass, folded,
@@ -104,6 +108,64 @@ def advance(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping, red
                      folded, unfold_force, dt, force, tension)
         integrate(x, v, force, inv_mass, gravity, dt)
     return all_finite(x) and all_finite(v)
+
+
+@njit(cache=True, boundscheck=False)
+def update_velocity(v, force, inv_mass, gravity, dt):
+    """v(t+dt/2) = v(t-dt/2) + dt a(t); consumes (zeroes) `force`."""
+    for i in range(v.shape[0]):
+        im = inv_mass[i]
+        for k in range(3):
+            v[i, k] += dt * (force[i, k] * im + gravity[k])
+            force[i, k] = 0.0
+
+
+@njit(cache=True, boundscheck=False)
+def update_position(x, v, dt):
+    for i in range(x.shape[0]):
+        for k in range(3):
+            x[i, k] += dt * v[i, k]
+
+
+@njit(cache=True, boundscheck=False)
+def max_speed(v):
+    top = 0.0
+    for i in range(v.shape[0]):
+        top = max(top, v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+    return math.sqrt(top)
+
+
+@njit(cache=True, boundscheck=False)
+def advance_contact(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping,
+                    reduced_mass, folded, unfold_force, gravity, dt, n_steps, force, tension,
+                    time_s, self_on, elem_radius, pairs, x_build, frame, budget,
+                    contact_params, stats, target_on, node_radius, tstate, tparams, boxes,
+                    events):
+    """`advance` with contact, in the stage order: tether forces, velocity update,
+    self-contact impulses (rebuilding the candidate list when needed), target contact
+    impulses, position update, target update. Returns (finite, pairs)."""
+    for step in range(n_steps):
+        truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
+                     folded, unfold_force, dt, force, tension)
+        update_velocity(v, force, inv_mass, gravity, dt)
+        if self_on:
+            if needs_rebuild(x, x_build, v, frame, budget, dt):
+                node_budgets(v, contact_params[P_SKIN], contact_params[P_HORIZON], frame,
+                             budget)
+                pairs = build_pairs(x, elem_i, elem_j, elem_radius, budget, folded)
+                x_build[:, :] = x
+                stats[S_REBUILDS] += 1
+            self_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, pairs,
+                         contact_params[P_MU], dt, 2.0 * dt * max_speed(v), stats)
+            stats[S_STEPS] += 1
+        if target_on:
+            target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tstate,
+                           tparams, boxes, dt, time_s + (step + 1) * dt, events)
+        update_position(x, v, dt)
+        frame[3] += dt
+        if target_on:
+            integrate_target(tstate, tparams, dt)
+    return all_finite(x) and all_finite(v), pairs
 
 
 @njit(cache=True, boundscheck=False)

@@ -60,8 +60,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     vel = np.empty_like(pos)
     tension = np.empty((n_frames, model.n_elements))
     momentum = np.empty((n_frames, 3))
-    energy = {k: np.empty(n_frames) for k in ('kinetic_j', 'elastic_j', 'potential_j',
-                                              'total_j')}
+    energy = {k: np.empty(n_frames) for k in solver.energy()}
 
     def record(k: int) -> None:
         pos[k], vel[k], tension[k] = solver.x, solver.v, solver.tension

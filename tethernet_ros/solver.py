@@ -7,9 +7,12 @@ import numpy as np
 
 from . import kernels
 from .config import Config
+from .contact import N_STATS, P_HORIZON, P_MU, P_SKIN, element_radius
 from .errors import DivergenceError, ModelError
 from .model import NetModel
 from .stability import StableStep, stable_step
+from .target import (N_EVENTS, T_MASS, TargetModel, angular_velocity, build_target,
+                     inverse_inertia_world, new_events, rotation)
 
 ENERGY_RUNAWAY_FACTOR = 2.0  # total energy above this x (initial + work of gravity) diverged
 
@@ -45,7 +48,31 @@ class Solver:
         self._elem_i = model.elem_i.astype(np.uint64)  # unsigned: no wraparound checks
         self._elem_j = model.elem_j.astype(np.uint64)
         self.steps = 0
+        self._setup_contact(cfg)
         self.initial_energy = self.energy()['total_j']
+
+    def _setup_contact(self, cfg: Config) -> None:
+        m = self.model
+        self.self_contact = cfg.contact.self_enabled
+        self.target: TargetModel | None = build_target(cfg) if cfg.target.enabled else None
+        self.elem_radius = element_radius(m, cfg)
+        self.node_radius = np.zeros(m.n_nodes)
+        np.maximum.at(self.node_radius, m.elem_i, self.elem_radius)
+        np.maximum.at(self.node_radius, m.elem_j, self.elem_radius)
+        self.pairs = np.zeros((0, 2), np.int64)
+        self._x_build = self.x.copy()
+        self._frame = np.zeros(4)  # candidate-list reference frame: velocity, elapsed s
+        self._budget = np.zeros(m.n_nodes)
+        self.contact_params = np.zeros(3)
+        self.contact_params[[P_MU, P_SKIN, P_HORIZON]] = (
+            cfg.contact.friction, cfg.contact.skin_m, cfg.contact.horizon_s)
+        self.contact_stats = np.zeros(N_STATS)
+        if self.target is not None:
+            self.tstate = self.target.state0.copy()
+            self.tparams, self.boxes = self.target.params, self.target.boxes
+        else:
+            self.tstate, self.tparams, self.boxes = np.zeros(13), np.ones(6), np.zeros((0, 7))
+        self.events = new_events() if self.target is not None else np.zeros(N_EVENTS)
 
     @property
     def time_s(self) -> float:
@@ -54,10 +81,20 @@ class Solver:
     def advance(self, n_steps: int) -> None:
         """Take n_steps; raise DivergenceError on a non-finite state or runaway energy."""
         m = self.model
-        finite = kernels.advance(
-            self.x, self.v, m.inv_mass, self._elem_i, self._elem_j, m.rest_length, m.stiffness,
-            m.damping, m.reduced_mass, self.folded, self.unfold_force, m.gravity,
-            self.dt_s, n_steps, self.force, self.tension)
+        if self.self_contact or self.target is not None:
+            finite, self.pairs = kernels.advance_contact(
+                self.x, self.v, m.inv_mass, self._elem_i, self._elem_j, m.rest_length,
+                m.stiffness, m.damping, m.reduced_mass, self.folded, self.unfold_force,
+                m.gravity, self.dt_s, n_steps, self.force, self.tension, self.time_s,
+                self.self_contact, self.elem_radius, self.pairs, self._x_build,
+                self._frame, self._budget, self.contact_params, self.contact_stats,
+                self.target is not None, self.node_radius, self.tstate, self.tparams,
+                self.boxes, self.events)
+        else:
+            finite = kernels.advance(
+                self.x, self.v, m.inv_mass, self._elem_i, self._elem_j, m.rest_length,
+                m.stiffness, m.damping, m.reduced_mass, self.folded, self.unfold_force,
+                m.gravity, self.dt_s, n_steps, self.force, self.tension)
         self.steps += n_steps
         if not finite:
             raise DivergenceError(f'solver diverged at t = {self.time_s:.4f} s: non-finite '
@@ -76,11 +113,36 @@ class Solver:
         kinetic, elastic, potential = kernels.energies(
             self.x, self.v, m.mass, self._elem_i, self._elem_j, m.rest_length, m.stiffness,
             m.gravity, m.x0)
+        target = self.target_kinetic_energy()
         return {'kinetic_j': kinetic, 'elastic_j': elastic, 'potential_j': potential,
-                'total_j': kinetic + elastic + potential}
+                'target_kinetic_j': target, 'total_j': kinetic + elastic + potential + target}
+
+    def target_omega(self) -> np.ndarray:
+        """Target angular velocity (rad/s, launcher frame)."""
+        inv_i = inverse_inertia_world(rotation(self.tstate[6:10]), self.tparams)
+        return angular_velocity(inv_i, self.tstate)
+
+    def target_kinetic_energy(self) -> float:
+        if self.target is None:
+            return 0.0
+        velocity = self.tstate[3:6]
+        return float(0.5 * self.tparams[T_MASS] * velocity @ velocity
+                     + 0.5 * self.target_omega() @ self.tstate[10:13])
+
+    def angular_momentum(self) -> np.ndarray:
+        """Of net and target about the launcher origin (kg m^2/s)."""
+        total = np.sum(np.cross(self.x, self.model.mass[:, None] * self.v), axis=0)
+        if self.target is not None:
+            total += np.cross(self.tstate[0:3], self.tparams[T_MASS] * self.tstate[3:6])
+            total += self.tstate[10:13]
+        return total
 
     def momentum(self) -> np.ndarray:
-        return self.model.mass @ self.v
+        """Linear momentum of net and target (kg m/s)."""
+        total = self.model.mass @ self.v
+        if self.target is not None:
+            total = total + self.tparams[T_MASS] * self.tstate[3:6]
+        return total
 
 
 def steps_per_interval(dt_s: float, interval_s: float) -> int:

@@ -1,0 +1,264 @@
+"""Tether-tether self-contact kernels (eq. 3-9): Verlet candidate list and speculative impulses.
+
+Formulation: velocity-level constraints with a one-step look-ahead ("speculative contacts").
+After the force update, each candidate pair's gap at the end of the step is predicted from
+its closest points and relative normal velocity; if it would close below the sum of the
+tether radii, a normal impulse (pushing only, eq. 7) removes exactly the approach that would
+penetrate, and a Coulomb friction impulse |j_t| <= mu j_n (eq. 8) opposes the sliding
+(eq. 9). Impulses are equal and opposite (eq. 6), spread to the segment nodes by the
+barycentric weights of the contact points. Nothing can tunnel: a pair crossing at 30 m/s is
+stopped in the step before it would cross. No penalty stiffness, so contact does not lower
+the stable time step.
+
+Broad phase: a Verlet list. Each element's bounding box is inflated by its tether radius plus
+a per-node budget (the skin plus the node's speed relative to the bulk of the net times a
+horizon); pairs whose boxes overlap are candidates, found with a sweep along the axis
+of largest spread. The list is rebuilt only when some node has moved (relative to the
+build's reference frame) more than its budget allows for the next step, so a pair outside
+the list can never touch before the next rebuild.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# contact_params layout (float64 array)
+P_MU, P_SKIN, P_HORIZON = 0, 1, 2
+# stats layout (float64 array, accumulated)
+S_REBUILDS, S_CANDIDATES, S_ACTIVE, S_STEPS, S_MAX_PENETRATION = 0, 1, 2, 3, 4
+N_STATS = 5
+
+
+@njit(cache=True, boundscheck=False)
+def closest_params(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
+    """Parameters (s, u) of the closest points a + s(b-a), c + u(d-c) of two segments
+    (Ericson, Real-Time Collision Detection, 5.1.9)."""
+    d1x, d1y, d1z = bx - ax, by - ay, bz - az
+    d2x, d2y, d2z = dx - cx, dy - cy, dz - cz
+    rx, ry, rz = ax - cx, ay - cy, az - cz
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    eps = 1e-18
+    if a <= eps and e <= eps:
+        return 0.0, 0.0
+    if a <= eps:
+        return 0.0, min(max(f / e, 0.0), 1.0)
+    c = d1x * rx + d1y * ry + d1z * rz
+    if e <= eps:
+        return min(max(-c / a, 0.0), 1.0), 0.0
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > eps * a * e else 0.0
+    u = (b * s + f) / e
+    if u < 0.0:
+        u = 0.0
+        s = min(max(-c / a, 0.0), 1.0)
+    elif u > 1.0:
+        u = 1.0
+        s = min(max((b - c) / a, 0.0), 1.0)
+    return s, u
+
+
+@njit(cache=True, boundscheck=False)
+def node_budgets(v, skin, horizon_s, frame, budget):
+    """Per-node inflation skin + |v - u| horizon_s (m), u the reference frame's velocity.
+
+    u is the component-wise median node velocity: at launch the net is at rest and only the
+    blocks fly; later most of the net moves together. Writes u into frame[0:3] and resets
+    the frame's elapsed time frame[3].
+    """
+    for k in range(3):
+        frame[k] = np.median(v[:, k])
+    frame[3] = 0.0
+    for i in range(v.shape[0]):
+        rel = math.sqrt((v[i, 0] - frame[0]) ** 2 + (v[i, 1] - frame[1]) ** 2
+                        + (v[i, 2] - frame[2]) ** 2)
+        budget[i] = skin + rel * horizon_s
+
+
+@njit(cache=True, boundscheck=False)
+def build_pairs(x, elem_i, elem_j, radius, budget, folded):
+    """Candidate element pairs (k, 2), sorted, non-adjacent, whose inflated boxes overlap.
+
+    Folded elements take no part: until a tether has been pulled straight its chord is not
+    where the tether is, and the rubbing of its folds is the unfolding resistance.
+    """
+    live = np.nonzero(~folded)[0]
+    ne = live.shape[0]
+    lo = np.empty((ne, 3))
+    hi = np.empty((ne, 3))
+    if ne < 2:
+        return np.zeros((0, 2), np.int64)
+    for p in range(ne):
+        e = live[p]
+        i = elem_i[e]
+        j = elem_j[e]
+        pad = radius[e] + max(budget[i], budget[j])
+        for k in range(3):
+            a = x[i, k]
+            b = x[j, k]
+            lo[p, k] = min(a, b) - pad
+            hi[p, k] = max(a, b) + pad
+    # sweep along the axis where the boxes spread most
+    best, axis = -1.0, 0
+    for k in range(3):
+        spread = np.max(hi[:, k]) - np.min(lo[:, k])
+        if spread > best:
+            best, axis = spread, k
+    order = np.argsort(lo[:, axis], kind='mergesort')
+    k1 = (axis + 1) % 3
+    k2 = (axis + 2) % 3
+    # boxes in sweep order, contiguous: the inner loop then reads memory sequentially
+    slo = np.empty((ne, 3))
+    shi = np.empty((ne, 3))
+    ends = np.empty((ne, 2), np.int64)
+    for p in range(ne):
+        e = order[p]
+        slo[p, 0], slo[p, 1], slo[p, 2] = lo[e, axis], lo[e, k1], lo[e, k2]
+        shi[p, 0], shi[p, 1], shi[p, 2] = hi[e, axis], hi[e, k1], hi[e, k2]
+        ends[p, 0] = elem_i[live[e]]
+        ends[p, 1] = elem_j[live[e]]
+    cap = 4 * ne
+    pairs = np.empty((cap, 2), np.int64)
+    count = 0
+    for p in range(ne):
+        top = shi[p, 0]
+        ai = ends[p, 0]
+        aj = ends[p, 1]
+        for q in range(p + 1, ne):
+            if slo[q, 0] > top:
+                break
+            if (slo[q, 1] > shi[p, 1] or shi[q, 1] < slo[p, 1] or slo[q, 2] > shi[p, 2]
+                    or shi[q, 2] < slo[p, 2]):
+                continue
+            bi = ends[q, 0]
+            bj = ends[q, 1]
+            if ai == bi or ai == bj or aj == bi or aj == bj:
+                continue
+            if count == cap:
+                grown = np.empty((2 * cap, 2), np.int64)
+                grown[:cap] = pairs
+                pairs = grown
+                cap *= 2
+            ea = live[order[p]]
+            eb = live[order[q]]
+            pairs[count, 0] = min(ea, eb)
+            pairs[count, 1] = max(ea, eb)
+            count += 1
+    return pairs[:count].copy()  # deterministic: a stable sort of the same input
+
+
+@njit(cache=True, boundscheck=False)
+def needs_rebuild(x, x_build, v, frame, budget, dt):
+    """True if a node, measured in the frame of the last build, may outrun its budget within
+    the next step. Two nodes then cannot have closed in on each other by more than the sum
+    of their budgets, so every pair outside the list stays apart."""
+    ox, oy, oz = frame[0] * frame[3], frame[1] * frame[3], frame[2] * frame[3]
+    for i in range(x.shape[0]):
+        moved = math.sqrt((x[i, 0] - x_build[i, 0] - ox) ** 2
+                          + (x[i, 1] - x_build[i, 1] - oy) ** 2
+                          + (x[i, 2] - x_build[i, 2] - oz) ** 2)
+        step = dt * math.sqrt((v[i, 0] - frame[0]) ** 2 + (v[i, 1] - frame[1]) ** 2
+                              + (v[i, 2] - frame[2]) ** 2)
+        if moved + 2.0 * step > budget[i]:
+            return True
+    return False
+
+
+@njit(cache=True, boundscheck=False)
+def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, mu, dt, reach_step, stats):
+    """Apply speculative normal and friction impulses to v (n, 3) for every candidate pair.
+
+    Run after the velocity update and before the position update. Deterministic order.
+    `reach_step` bounds how much closer any two points can get within the step (m).
+    """
+    active = 0
+    worst = 0.0
+    for p in range(pairs.shape[0]):
+        e1 = pairs[p, 0]
+        e2 = pairs[p, 1]
+        a = elem_i[e1]
+        b = elem_j[e1]
+        c = elem_i[e2]
+        d = elem_j[e2]
+        # cheap reject: bounding spheres of the two segments, with one step of approach
+        mx = 0.5 * (x[a, 0] + x[b, 0] - x[c, 0] - x[d, 0])
+        my = 0.5 * (x[a, 1] + x[b, 1] - x[c, 1] - x[d, 1])
+        mz = 0.5 * (x[a, 2] + x[b, 2] - x[c, 2] - x[d, 2])
+        h1 = 0.5 * math.sqrt((x[b, 0] - x[a, 0]) ** 2 + (x[b, 1] - x[a, 1]) ** 2
+                             + (x[b, 2] - x[a, 2]) ** 2)
+        h2 = 0.5 * math.sqrt((x[d, 0] - x[c, 0]) ** 2 + (x[d, 1] - x[c, 1]) ** 2
+                             + (x[d, 2] - x[c, 2]) ** 2)
+        reach = h1 + h2 + radius[e1] + radius[e2] + reach_step
+        if mx * mx + my * my + mz * mz > reach * reach:
+            continue
+        s, u = closest_params(x[a, 0], x[a, 1], x[a, 2], x[b, 0], x[b, 1], x[b, 2],
+                              x[c, 0], x[c, 1], x[c, 2], x[d, 0], x[d, 1], x[d, 2])
+        nx = (1 - s) * x[a, 0] + s * x[b, 0] - (1 - u) * x[c, 0] - u * x[d, 0]
+        ny = (1 - s) * x[a, 1] + s * x[b, 1] - (1 - u) * x[c, 1] - u * x[d, 1]
+        nz = (1 - s) * x[a, 2] + s * x[b, 2] - (1 - u) * x[c, 2] - u * x[d, 2]
+        dist = math.sqrt(nx * nx + ny * ny + nz * nz)
+        gap = dist - radius[e1] - radius[e2]
+        rvx = (1 - s) * v[a, 0] + s * v[b, 0] - (1 - u) * v[c, 0] - u * v[d, 0]
+        rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
+        rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
+        if dist < 1e-15:
+            continue
+        inv = 1.0 / dist
+        nx *= inv
+        ny *= inv
+        nz *= inv
+        vn = rvx * nx + rvy * ny + rvz * nz
+        if gap + dt * vn >= 0.0:
+            continue
+        if -gap > worst:
+            worst = -gap
+        wa = (1 - s) * inv_mass[a]
+        wb = s * inv_mass[b]
+        wc = (1 - u) * inv_mass[c]
+        wd = u * inv_mass[d]
+        w = (1 - s) * wa + s * wb + (1 - u) * wc + u * wd
+        if w <= 0.0:
+            continue
+        target_vn = -gap / dt if gap >= 0.0 else -0.2 * gap / dt
+        jn = (target_vn - vn) / w
+        if jn <= 0.0:
+            continue
+        active += 1
+        tx = rvx - vn * nx
+        ty = rvy - vn * ny
+        tz = rvz - vn * nz
+        vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+        jx = jn * nx
+        jy = jn * ny
+        jz = jn * nz
+        if vt > 1e-12 and mu > 0.0:
+            jt = min(vt / w, mu * jn) / vt
+            jx -= jt * tx
+            jy -= jt * ty
+            jz -= jt * tz
+        v[a, 0] += wa * jx
+        v[a, 1] += wa * jy
+        v[a, 2] += wa * jz
+        v[b, 0] += wb * jx
+        v[b, 1] += wb * jy
+        v[b, 2] += wb * jz
+        v[c, 0] -= wc * jx
+        v[c, 1] -= wc * jy
+        v[c, 2] -= wc * jz
+        v[d, 0] -= wd * jx
+        v[d, 1] -= wd * jy
+        v[d, 2] -= wd * jz
+    stats[S_CANDIDATES] += pairs.shape[0]
+    stats[S_ACTIVE] += active
+    if worst > stats[S_MAX_PENETRATION]:
+        stats[S_MAX_PENETRATION] = worst
+
+
+def element_radius(model, cfg) -> np.ndarray:
+    net = cfg.net
+    diam = np.array([net.main_diameter_m, net.side_diameter_m, net.towing_diameter_m])
+    return 0.5 * diam[model.elem_type]
