@@ -10,3 +10,39 @@ CONFIG_DIR = ROOT / 'config'
 @pytest.fixture(scope='session')
 def paper_config_path() -> Path:
     return CONFIG_DIR / 'paper_deployment.yaml'
+
+
+def make_model(x0, v0, elems, kinds, node_mass, *, gravity=(0.0, 0.0, 0.0), cfg=None):
+    """A hand-built NetModel (a few tethers) for contact tests; indices refer to `x0` rows."""
+    import numpy as np
+
+    from tethernet_ros.config import Config
+    from tethernet_ros.model import NetModel
+
+    cfg = cfg or Config()
+    x0 = np.asarray(x0, float)
+    elems = np.asarray(elems, np.int64)
+    ei, ej = elems[:, 0].copy(), elems[:, 1].copy()
+    kind = np.asarray(kinds, np.int8)
+    l0 = np.linalg.norm(x0[ej] - x0[ei], axis=1)
+    net = cfg.net
+    diam = np.array([net.main_diameter_m, net.side_diameter_m, net.towing_diameter_m])[kind]
+    modulus = np.array([net.main_modulus_pa, net.side_modulus_pa, net.towing_modulus_pa])[kind]
+    stiffness = modulus * np.pi / 4 * diam ** 2 / l0
+    mass = np.asarray(node_mass, float) * np.ones(len(x0))
+    reduced = mass[ei] * mass[ej] / (mass[ei] + mass[ej])
+    return NetModel(
+        x0=x0, v0=np.asarray(v0, float), x_ref=x0.copy(), mass=mass, inv_mass=1 / mass,
+        elem_i=ei, elem_j=ej, rest_length=l0, stiffness=stiffness,
+        damping=2 * cfg.solver.damping_ratio * np.sqrt(stiffness * reduced),
+        reduced_mass=reduced, mass_per_element=net.density_kg_m3 * np.pi / 4 * diam ** 2 * l0,
+        elem_type=kind, block_nodes=np.zeros(0, np.int64), block_azimuth_rad=np.zeros(0),
+        grid_shape=(0, 0), centre_node=0, index_nodes={}, perimeter_nodes=np.zeros(0, np.int64),
+        gravity=np.asarray(gravity, float), launch_axis=np.array([1.0, 0.0, 0.0]))
+
+
+def chain(start, end, n):
+    """Nodes and elements of a straight tether of n elements."""
+    import numpy as np
+    pts = np.linspace(start, end, n + 1)
+    return pts, [(k, k + 1) for k in range(n)]

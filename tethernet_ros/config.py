@@ -184,6 +184,11 @@ def validate_value(key: str, value: Any) -> Any:
         if value not in meta['choices']:
             raise ConfigError(f'{key} = {value!r}: must be {describe_range(key)}')
         return value
+    if isinstance(value, str):  # YAML 1.1 reads '1e6' (no dot) as a string
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f'{key} = {value!r}: must be a number in {describe_range(key)}')
     if kind is int:

@@ -29,6 +29,8 @@ P_MU, P_SKIN, P_HORIZON = 0, 1, 2
 # stats layout (float64 array, accumulated)
 S_REBUILDS, S_CANDIDATES, S_ACTIVE, S_STEPS, S_MAX_PENETRATION = 0, 1, 2, 3, 4
 N_STATS = 5
+ITERATIONS = 4   # sequential-impulse passes over the contacts of a step
+PUSHOUT = 0.2    # fraction of an existing penetration removed per step
 
 
 @njit(cache=True, boundscheck=False)
@@ -172,12 +174,19 @@ def needs_rebuild(x, x_build, v, frame, budget, dt):
 def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, mu, dt, reach_step, stats):
     """Apply speculative normal and friction impulses to v (n, 3) for every candidate pair.
 
-    Run after the velocity update and before the position update. Deterministic order.
-    `reach_step` bounds how much closer any two points can get within the step (m).
+    Run after the velocity update and before the position update. The contacts found in a
+    first pass over the candidates are then relaxed together (sequential impulses with
+    accumulated, clamped normal impulses: ITERATIONS passes) so that a node touching several
+    tethers ends the step approaching none of them. Deterministic order. `reach_step` bounds
+    how much closer any two points can get within the step (m).
     """
-    active = 0
+    n_pairs = pairs.shape[0]
+    geo = np.empty((n_pairs, 6))   # s, u, nx, ny, nz, gap of each contact
+    node = np.empty((n_pairs, 4), np.int64)
+    acc = np.zeros(n_pairs)        # accumulated normal impulse
+    count = 0
     worst = 0.0
-    for p in range(pairs.shape[0]):
+    for p in range(n_pairs):
         e1 = pairs[p, 0]
         e2 = pairs[p, 1]
         a = elem_i[e1]
@@ -202,60 +211,80 @@ def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, mu, dt, reach_st
         nz = (1 - s) * x[a, 2] + s * x[b, 2] - (1 - u) * x[c, 2] - u * x[d, 2]
         dist = math.sqrt(nx * nx + ny * ny + nz * nz)
         gap = dist - radius[e1] - radius[e2]
-        rvx = (1 - s) * v[a, 0] + s * v[b, 0] - (1 - u) * v[c, 0] - u * v[d, 0]
-        rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
-        rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
-        if dist < 1e-15:
-            continue
-        inv = 1.0 / dist
-        nx *= inv
-        ny *= inv
-        nz *= inv
-        vn = rvx * nx + rvy * ny + rvz * nz
-        if gap + dt * vn >= 0.0:
+        if gap > reach_step or dist < 1e-15:
             continue
         if -gap > worst:
             worst = -gap
-        wa = (1 - s) * inv_mass[a]
-        wb = s * inv_mass[b]
-        wc = (1 - u) * inv_mass[c]
-        wd = u * inv_mass[d]
-        w = (1 - s) * wa + s * wb + (1 - u) * wc + u * wd
-        if w <= 0.0:
-            continue
-        target_vn = -gap / dt if gap >= 0.0 else -0.2 * gap / dt
-        jn = (target_vn - vn) / w
-        if jn <= 0.0:
-            continue
-        active += 1
-        tx = rvx - vn * nx
-        ty = rvy - vn * ny
-        tz = rvz - vn * nz
-        vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-        jx = jn * nx
-        jy = jn * ny
-        jz = jn * nz
-        if vt > 1e-12 and mu > 0.0:
-            jt = min(vt / w, mu * jn) / vt
-            jx -= jt * tx
-            jy -= jt * ty
-            jz -= jt * tz
-        v[a, 0] += wa * jx
-        v[a, 1] += wa * jy
-        v[a, 2] += wa * jz
-        v[b, 0] += wb * jx
-        v[b, 1] += wb * jy
-        v[b, 2] += wb * jz
-        v[c, 0] -= wc * jx
-        v[c, 1] -= wc * jy
-        v[c, 2] -= wc * jz
-        v[d, 0] -= wd * jx
-        v[d, 1] -= wd * jy
-        v[d, 2] -= wd * jz
-    stats[S_CANDIDATES] += pairs.shape[0]
+        geo[count, 0] = s
+        geo[count, 1] = u
+        geo[count, 2] = nx / dist
+        geo[count, 3] = ny / dist
+        geo[count, 4] = nz / dist
+        geo[count, 5] = gap
+        node[count, 0] = a
+        node[count, 1] = b
+        node[count, 2] = c
+        node[count, 3] = d
+        count += 1
+    active = 0
+    for it in range(ITERATIONS):
+        for k in range(count):
+            if _relax(v, inv_mass, geo, node, acc, k, mu, dt) and it == 0:
+                active += 1
+    stats[S_CANDIDATES] += n_pairs
     stats[S_ACTIVE] += active
     if worst > stats[S_MAX_PENETRATION]:
         stats[S_MAX_PENETRATION] = worst
+
+
+@njit(cache=True, boundscheck=False)
+def _relax(v, inv_mass, geo, node, acc, k, mu, dt):
+    """One sequential-impulse update of contact k; True if it pushed."""
+    s, u = geo[k, 0], geo[k, 1]
+    nx, ny, nz, gap = geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5]
+    a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
+    rvx = (1 - s) * v[a, 0] + s * v[b, 0] - (1 - u) * v[c, 0] - u * v[d, 0]
+    rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
+    rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
+    vn = rvx * nx + rvy * ny + rvz * nz
+    wa = (1 - s) * inv_mass[a]
+    wb = s * inv_mass[b]
+    wc = (1 - u) * inv_mass[c]
+    wd = u * inv_mass[d]
+    w = (1 - s) * wa + s * wb + (1 - u) * wc + u * wd
+    if w <= 0.0:
+        return False
+    target_vn = -gap / dt if gap >= 0.0 else -PUSHOUT * gap / dt
+    total = max(acc[k] + (target_vn - vn) / w, 0.0)
+    jn = total - acc[k]
+    acc[k] = total
+    if total <= 0.0:
+        return False
+    jx = jn * nx
+    jy = jn * ny
+    jz = jn * nz
+    tx = rvx - vn * nx
+    ty = rvy - vn * ny
+    tz = rvz - vn * nz
+    vt = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if vt > 1e-12 and mu > 0.0 and jn > 0.0:
+        jt = min(vt / w, mu * jn) / vt
+        jx -= jt * tx
+        jy -= jt * ty
+        jz -= jt * tz
+    v[a, 0] += wa * jx
+    v[a, 1] += wa * jy
+    v[a, 2] += wa * jz
+    v[b, 0] += wb * jx
+    v[b, 1] += wb * jy
+    v[b, 2] += wb * jz
+    v[c, 0] -= wc * jx
+    v[c, 1] -= wc * jy
+    v[c, 2] -= wc * jz
+    v[d, 0] -= wd * jx
+    v[d, 1] -= wd * jy
+    v[d, 2] -= wd * jz
+    return True
 
 
 def element_radius(model, cfg) -> np.ndarray:

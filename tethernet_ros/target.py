@@ -284,19 +284,15 @@ def target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tst
                 ex = (1 - u) * corners[b, ca, 0] + u * corners[b, cb, 0]
                 ey = (1 - u) * corners[b, ca, 1] + u * corners[b, cb, 1]
                 ez = (1 - u) * corners[b, ca, 2] + u * corners[b, cb, 2]
+                if not _in_edge_region(px - c0, py - c1, pz - c2, r, boxes, b, ca, cb):
+                    continue  # the box is nearest elsewhere: a face (nodes) or another edge
                 nx, ny, nz = px - ex, py - ey, pz - ez
                 dist = math.sqrt(nx * nx + ny * ny + nz * nz)
                 if dist - elem_radius[e] > reach or dist < 1e-12:
                     continue
-                # outward: away from the box centre across this edge
-                bx = ex - 0.5 * (corners[b, 0, 0] + corners[b, 7, 0])
-                by = ey - 0.5 * (corners[b, 0, 1] + corners[b, 7, 1])
-                bz = ez - 0.5 * (corners[b, 0, 2] + corners[b, 7, 2])
                 nx /= dist
                 ny /= dist
                 nz /= dist
-                if nx * bx + ny * by + nz * bz < 0.0:
-                    nx, ny, nz, dist = -nx, -ny, -nz, -dist
                 d0, d1, d2 = px - c0, py - c1, pz - c2
                 bvx = tstate[3] + w_vec[1] * d2 - w_vec[2] * d1
                 bvy = tstate[4] + w_vec[2] * d0 - w_vec[0] * d2
@@ -333,6 +329,22 @@ def _closest(x, i, j, corners, b, ca, cb):
     return closest_params(x[i, 0], x[i, 1], x[i, 2], x[j, 0], x[j, 1], x[j, 2],
                           corners[b, ca, 0], corners[b, ca, 1], corners[b, ca, 2],
                           corners[b, cb, 0], corners[b, cb, 1], corners[b, cb, 2])
+
+
+@njit(cache=True, boundscheck=False)
+def _in_edge_region(d0, d1, d2, r, boxes, b, ca, cb):
+    """True if the point (relative to the target centre, launcher frame) lies outside (or on)
+    both faces that meet at the edge from corner ca to corner cb: its nearest box point is
+    then on that edge."""
+    varying = ca ^ cb
+    for a in range(3):
+        if (varying >> a) & 1:
+            continue
+        local = r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2 - boxes[b, a]
+        sign = 1.0 if (ca >> a) & 1 else -1.0
+        if sign * local < boxes[b, 3 + a] * (1.0 - 1e-9):
+            return False
+    return True
 
 
 @njit(cache=True, boundscheck=False)

@@ -1,0 +1,104 @@
+"""Contact: no tunnelling, Coulomb friction, conservation, no energy gain, wing strike."""
+import math
+
+import numpy as np
+import pytest
+
+from tethernet_ros.config import load_config
+from tethernet_ros.contact import closest_params
+from tethernet_ros.model import SIDE
+from tethernet_ros.solver import Solver
+
+from conftest import chain, make_model
+
+RADIUS = 1e-3  # side tether: 2 mm diameter
+
+
+def _crossing_solver(speed_mps, friction=0.2):
+    a, ea = chain((0.0, -1.0, 0.0), (0.0, 1.0, 0.0), 10)
+    b, eb = chain((0.03, 0.0, -1.0), (0.03, 0.0, 1.0), 10)
+    x0 = np.vstack([a, b])
+    v0 = np.zeros_like(x0)
+    v0[len(a):, 0] = -speed_mps
+    elems = ea + [(i + len(a), j + len(a)) for i, j in eb]
+    cfg = load_config(overrides=['contact.self_enabled=true', f'contact.friction={friction}'])
+    s = Solver(make_model(x0, v0, elems, [SIDE] * len(elems), 2e-3, cfg=cfg), cfg)
+    s.folded[:] = False  # straight tethers, not folded ones
+    return s, len(ea)  # A's elements come first; A has len(ea) + 1 nodes
+
+
+def _min_distance(s, n_a):
+    m = s.model
+    best = np.inf
+    for e1 in range(n_a):
+        for e2 in range(n_a, m.n_elements):
+            i, j, k, l = m.elem_i[e1], m.elem_j[e1], m.elem_i[e2], m.elem_j[e2]
+            u, w = closest_params(*s.x[i], *s.x[j], *s.x[k], *s.x[l])
+            p = (1 - u) * s.x[i] + u * s.x[j]
+            q = (1 - w) * s.x[k] + w * s.x[l]
+            best = min(best, float(np.linalg.norm(p - q)))
+    return best
+
+
+@pytest.mark.parametrize('speed, allowed', [(30.0, 0.1), (100.0, 0.6)])
+def test_crossing_tethers_never_pass_through(speed, allowed):
+    """At 30 m/s penetration stays below 10 % of the contact distance (twice the radius),
+    checked after every step; at 100 m/s below 60 % of it, and they never cross."""
+    s, n_a = _crossing_solver(speed)
+    mid_a, mid_b = 5, n_a + 1 + 5
+    p0 = s.momentum()
+    for _ in range(int(0.01 / s.dt_s)):
+        s.advance(1)
+        assert _min_distance(s, n_a) > (1 - allowed) * 2 * RADIUS
+        assert s.x[mid_b, 0] > s.x[mid_a, 0]  # B is still on its side of A
+    assert s.x[mid_a, 0] < -0.01  # and has pushed A along
+    np.testing.assert_allclose(s.momentum(), p0, rtol=0, atol=1e-12 * np.abs(p0).max())
+
+
+def test_contact_off_lets_them_pass():
+    """The same throw without contact does cross: the test above is not vacuous."""
+    s, n_a = _crossing_solver(30.0)
+    s.self_contact = False
+    s.advance(int(0.01 / s.dt_s))
+    assert s.x[n_a + 1 + 5, 0] < s.x[5, 0]
+
+
+def _box_target_cfg(**extra):
+    sets = ['target.enabled=true', 'target.wings_enabled=false', 'target.mass_kg=1e6',
+            'target.spin_rate_deg_s=0', 'target.distance_m=1.0', 'target.body_x_m=0.1',
+            'target.body_y_m=4', 'target.body_z_m=1', 'solver.damping_ratio=0']
+    sets += [f'{k}={v}' for k, v in extra.items()]
+    return load_config(overrides=sets)
+
+
+def test_tether_sliding_over_a_box_edge_decelerates_as_coulomb_predicts():
+    """A tether across a thin plate rests on its two top edges and slides along them:
+    v(t) = v0 - mu g t."""
+    mu, g, v0 = 0.3, 9.81, 2.0
+    cfg = _box_target_cfg(**{'target.friction': mu})
+    top = 0.5 + RADIUS  # plate top at z = 0.5, centre x = 1
+    x0 = [(0.5, 0.0, top), (1.5, 0.0, top)]
+    s = Solver(make_model(x0, [(0.0, v0, 0.0)] * 2, [(0, 1)], [SIDE], 0.05, gravity=(0, 0, -g),
+                          cfg=cfg), cfg)
+    s.folded[:] = False
+    t_end = 0.4
+    s.advance(int(round(t_end / s.dt_s)))
+    expected = v0 - mu * g * s.time_s
+    assert s.v[:, 1].mean() == pytest.approx(expected, rel=0.02)
+    assert s.x[:, 2].min() > 0.5  # still on the edges, not through them
+
+
+def test_node_resting_on_a_face_gains_no_energy():
+    cfg = _box_target_cfg(**{'target.body_x_m': 2.0})
+    x0 = [(1.0, 0.0, 0.5 + RADIUS), (1.2, 0.0, 0.5 + RADIUS)]
+    s = Solver(make_model(x0, np.zeros((2, 3)), [(0, 1)], [SIDE], 0.01, gravity=(0, 0, -9.81),
+                          cfg=cfg), cfg)
+    e0 = s.energy()['total_j']
+    worst = 0.0
+    for _ in range(100):
+        s.advance(1000)
+        worst = max(worst, s.energy()['total_j'] - e0)
+    assert s.steps == 100_000
+    assert worst <= 1e-12 * max(e0, 1.0)
+    # the (free, 1e6 kg) plate is pushed along by the node's weight; the node rides on it
+    assert s.x[0, 2] - (s.tstate[2] + 0.5) == pytest.approx(RADIUS, abs=1e-6)
