@@ -192,17 +192,19 @@ def target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tst
     inv_i = inverse_inertia_world(r, tparams)
     w_vec = angular_velocity(inv_i, tstate)
     n = x.shape[0]
-    near = np.zeros(n, np.bool_)
-    any_near = False
-    reach = tparams[T_BOUND] + 1.0
+    # how much closer any tether point and box point can get within this step
+    spin = math.sqrt(w_vec[0] ** 2 + w_vec[1] ** 2 + w_vec[2] ** 2) * tparams[T_BOUND]
+    top = 0.0
     for i in range(n):
-        d2 = (x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2
-        rel = math.sqrt((v[i, 0] - tstate[3]) ** 2 + (v[i, 1] - tstate[4]) ** 2
-                        + (v[i, 2] - tstate[5]) ** 2)
-        lim = reach + 2.0 * dt * rel
-        if d2 < lim * lim:
-            near[i] = True
-            any_near = True
+        top = max(top, (v[i, 0] - tstate[3]) ** 2 + (v[i, 1] - tstate[4]) ** 2
+                  + (v[i, 2] - tstate[5]) ** 2)
+    margin = 2.0 * dt * (math.sqrt(top) + spin) + 2.0 * np.max(node_radius) + 1e-3
+    far = tparams[T_BOUND] + margin + 2.0 * np.max(elem_radius)
+    dist_c = np.empty(n)
+    any_near = False
+    for i in range(n):
+        dist_c[i] = math.sqrt((x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2)
+        any_near |= dist_c[i] < far + 2.0
     if not any_near:
         return
     nodes = np.empty(2, np.int64)
@@ -219,11 +221,20 @@ def target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tst
             for a in range(3):
                 corners[b, k, a] = (tstate[a] + r[a, 0] * loc0 + r[a, 1] * loc1
                                     + r[a, 2] * loc2)
+    dist_b = np.empty(n)
+    reach = margin
     for b in range(nb):
         kind = boxes[b, 6]
+        bc0 = 0.5 * (corners[b, 0, 0] + corners[b, 7, 0])
+        bc1 = 0.5 * (corners[b, 0, 1] + corners[b, 7, 1])
+        bc2 = 0.5 * (corners[b, 0, 2] + corners[b, 7, 2])
+        rho = math.sqrt(boxes[b, 3] ** 2 + boxes[b, 4] ** 2 + boxes[b, 5] ** 2) + margin
+        for i in range(n):
+            dist_b[i] = math.sqrt((x[i, 0] - bc0) ** 2 + (x[i, 1] - bc1) ** 2
+                                  + (x[i, 2] - bc2) ** 2)
         # nodes against faces
         for i in range(n):
-            if not near[i] or inv_mass[i] == 0.0:
+            if dist_b[i] > rho or inv_mass[i] == 0.0:
                 continue
             d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
             p = np.empty(3)
@@ -270,11 +281,23 @@ def target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tst
         for e in range(elem_i.shape[0]):
             i = elem_i[e]
             j = elem_j[e]
-            if not (near[i] or near[j]):
+            seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                            + (x[j, 2] - x[i, 2]) ** 2)
+            if min(dist_b[i], dist_b[j]) > rho + seg:
                 continue
             for k in range(12):
                 ca = EDGES[k, 0]
                 cb = EDGES[k, 1]
+                # bounding spheres of segment and edge
+                half_edge = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
+                                            + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
+                                            + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
+                mx = 0.5 * (x[i, 0] + x[j, 0] - corners[b, ca, 0] - corners[b, cb, 0])
+                my = 0.5 * (x[i, 1] + x[j, 1] - corners[b, ca, 1] - corners[b, cb, 1])
+                mz = 0.5 * (x[i, 2] + x[j, 2] - corners[b, ca, 2] - corners[b, cb, 2])
+                lim = 0.5 * seg + half_edge + margin + elem_radius[e]
+                if mx * mx + my * my + mz * mz > lim * lim:
+                    continue
                 s, u = _closest(x, i, j, corners, b, ca, cb)
                 if s <= 0.0 or s >= 1.0:
                     continue  # segment ends are nodes: handled against the faces
