@@ -1,4 +1,5 @@
-# Default run: for now the paper's deployment case (the capture mission arrives with the target).
+# The default mission: the paper's baseline launch (170 g blocks, 30 m/s) at a 2 x 2 x 3 m body
+# with two solar wings, 40 m down range, spinning at 15 deg/s; self-contact and target contact on.
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
 # Every key, its unit and allowed range: README "Config reference".
 tethernet_capture:
@@ -31,12 +32,12 @@ tethernet_capture:
       duration_s: 4.0
       record_interval_s: 0.01
     contact:
-      self_enabled: false
+      self_enabled: true
       friction: 0.2
       skin_m: 0.01
       horizon_s: 0.01
     target:
-      enabled: false
+      enabled: true
       distance_m: 40.0
       offset_y_m: 0.0
       offset_z_m: 0.0

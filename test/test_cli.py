@@ -52,8 +52,8 @@ def test_json_ensemble_gives_statistics(tmp_path):
 def test_progress_bar_goes_to_stderr_for_long_runs():
     """The bar appears after one second of work: this run takes several."""
     env = {**os.environ, 'TQDM_MININTERVAL': '0'}
-    proc = _run('--json', '--set', 'net.subdivisions=4', '--set', 'solver.duration_s=25',
-                env=env)
+    proc = _run('--config', str(CONFIG_DIR / 'paper_deployment.yaml'), '--json', '--set',
+                'net.subdivisions=4', '--set', 'solver.duration_s=25', env=env)
     assert proc.returncode == 0, proc.stderr
     assert 'sim-s' in proc.stderr
     json.loads(proc.stdout)  # stdout stays one JSON object

@@ -21,7 +21,7 @@ def _crossing_solver(speed_mps, friction=0.2):
     v0 = np.zeros_like(x0)
     v0[len(a):, 0] = -speed_mps
     elems = ea + [(i + len(a), j + len(a)) for i, j in eb]
-    cfg = load_config(overrides=['contact.self_enabled=true', f'contact.friction={friction}'])
+    cfg = load_config(overrides=['target.enabled=false', f'contact.friction={friction}'])
     s = Solver(make_model(x0, v0, elems, [SIDE] * len(elems), 2e-3, cfg=cfg), cfg)
     s.folded[:] = False  # straight tethers, not folded ones
     return s, len(ea)  # A's elements come first; A has len(ea) + 1 nodes

@@ -81,18 +81,20 @@ def cmd_simulate(args) -> int:
     summaries = [r.summary() for r in results]
     summary = summaries[0] if n == 1 else ensemble_summary(summaries)
     if args.out is not None:
-        from .plots import deployment_panels
+        from .plots import capture_snapshots, deployment_panels
         from .timeseries import write_csv
         for res in results:
             write_csv(res, args.out / f'timeseries_seed{res.seed}.csv')
         deployment_panels(results, args.out / 'fig15_deployment.png')
+        capture_snapshots(results[0], args.out / 'fig14_snapshots.png')
         (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary))
     else:
         _print_table(summary)
         if args.out is not None:
-            print(f'wrote {args.out}/fig15_deployment.png, timeseries_seed*.csv, summary.json')
+            print(f'wrote {args.out}/: fig15_deployment.png, fig14_snapshots.png, '
+                  'timeseries_seed*.csv, summary.json')
     return 0
 
 

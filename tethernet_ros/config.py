@@ -74,7 +74,7 @@ class SolverConfig:
 
 @dataclass(frozen=True)
 class ContactConfig:
-    self_enabled: bool = spec(False, doc='tether-tether contact (eq. 3-9)')
+    self_enabled: bool = spec(True, doc='tether-tether contact (eq. 3-9)')
     friction: float = spec(0.2, 0.0, 2.0, 'Coulomb coefficient between tethers (eq. 8)')
     skin_m: float = spec(0.01, 1e-4, 1.0, 'Verlet skin of the candidate list')
     horizon_s: float = spec(0.01, 0.0, 1.0, 'candidate boxes also grow by each node\'s speed '
@@ -83,7 +83,7 @@ class ContactConfig:
 
 @dataclass(frozen=True)
 class TargetConfig:
-    enabled: bool = spec(False, doc='the rotating target body (and its contact with the net)')
+    enabled: bool = spec(True, doc='the rotating target body (and its contact with the net)')
     distance_m: float = spec(40.0, 1.0, 1000.0, 'target centre down range along the launch axis')
     offset_y_m: float = spec(0.0, -100.0, 100.0, 'target centre offset along y (miss distance)')
     offset_z_m: float = spec(0.0, -100.0, 100.0, 'target centre offset along z')

@@ -10,6 +10,7 @@ import numpy as np
 from .config import Config
 from .metrics import block_speeds, deployment_indices, geometry_series, peak_tensions
 from .model import NetModel, build_model
+from .outcome import capture_outcome
 from .solver import Solver, steps_per_interval
 
 Progress = Callable[[float], None]  # called with simulated seconds advanced
@@ -35,6 +36,10 @@ class RunResult:
     peak_tension_n: dict[str, float]
     peak_tension_time_s: dict[str, float]
     wall_s: float
+    contact: dict | None = None          # broad/narrow phase statistics (self-contact on)
+    target_states: np.ndarray | None = None  # (T, 13), target on
+    target_boxes: np.ndarray | None = None   # (nb, 7) body-frame boxes, target on
+    outcome: dict | None = None          # capture outcome, target on
 
     def summary(self) -> dict:
         """The JSON object `tethernet simulate --json` prints for one run."""
@@ -45,7 +50,9 @@ class RunResult:
                 'block_speed_at_max_area_mps': [round(float(s), 3) for s in speeds[k]],
                 'stable_dt_s': self.stable_dt_s, 'element_wave_dt_s': self.element_wave_dt_s,
                 'dt_s': self.dt_s, 'elements': self.model.n_elements,
-                'nodes': self.model.n_nodes, 'seed': self.seed, 'wall_s': self.wall_s}
+                'nodes': self.model.n_nodes, 'seed': self.seed, 'wall_s': self.wall_s,
+                **({'contact': self.contact} if self.contact else {}),
+                **({'outcome': self.outcome} if self.outcome else {})}
 
 
 def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None = None,
@@ -62,9 +69,15 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     momentum = np.empty((n_frames, 3))
     energy = {k: np.empty(n_frames) for k in solver.energy()}
 
+    targeted = solver.target is not None
+    states = np.empty((n_frames, 13)) if targeted else None
+    events = np.empty((n_frames, solver.events.size)) if targeted else None
+
     def record(k: int) -> None:
         pos[k], vel[k], tension[k] = solver.x, solver.v, solver.tension
         momentum[k] = solver.momentum()
+        if targeted:
+            states[k], events[k] = solver.tstate, solver.events
         for key, value in solver.energy().items():
             energy[key][k] = value
 
@@ -80,12 +93,15 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     series = geometry_series(model, pos)
     nominal = cfg.net.length_m * cfg.net.width_m
     peak, peak_time = peak_tensions(model, t, tension)
+    outcome = (capture_outcome(cfg, model, solver.target, t, pos, states, events)
+               if targeted else None)
     return RunResult(
         config=cfg, seed=seed, model=model, dt_s=solver.dt_s, stable_dt_s=solver.stable.dt_s,
         element_wave_dt_s=solver.stable.element_wave_dt_s, time_s=t, positions=pos,
         velocities=vel, tension=tension, energy=energy, momentum=momentum, series=series,
         indices=deployment_indices(t, series, nominal), peak_tension_n=peak,
-        peak_tension_time_s=peak_time, wall_s=wall)
+        peak_tension_time_s=peak_time, wall_s=wall, contact=solver.contact_summary(),
+        target_states=states, target_boxes=solver.boxes if targeted else None, outcome=outcome)
 
 
 def ensemble_seeds(seed: int, n: int) -> list[int]:
@@ -101,12 +117,28 @@ def _stats(values: list[float]) -> dict[str, float] | None:
             'min': float(arr.min()), 'max': float(arr.max()), 'count': int(arr.size)}
 
 
+def _outcome_stats(outcomes: list[dict]) -> dict:
+    """Counts of each result, fractions of the flags, statistics of the numbers."""
+    out: dict = {'results': {}}
+    for o in outcomes:
+        out['results'][o['result']] = out['results'].get(o['result'], 0) + 1
+    for key, value in outcomes[0].items():
+        if isinstance(value, bool):
+            out[key + '_fraction'] = sum(o[key] for o in outcomes) / len(outcomes)
+        elif key != 'result' and not isinstance(value, list):
+            out[key] = _stats([o[key] for o in outcomes])
+    return out
+
+
 def ensemble_summary(summaries: list[dict]) -> dict:
     """Statistics {mean, sd, min, max, count} of every numeric key over the members."""
     out: dict = {'ensemble': len(summaries), 'seeds': [s['seed'] for s in summaries]}
     first = summaries[0]
     for key, value in first.items():
         if key == 'seed':
+            continue
+        if key == 'outcome':
+            out[key] = _outcome_stats([s[key] for s in summaries])
             continue
         if key == 'shape_preserving_m':
             pairs = [s[key] for s in summaries]

@@ -7,7 +7,8 @@ import numpy as np
 
 from . import kernels
 from .config import Config
-from .contact import N_STATS, P_HORIZON, P_MU, P_SKIN, element_radius
+from .contact import (N_STATS, P_HORIZON, P_MU, P_SKIN, S_ACTIVE, S_CANDIDATES,
+                      S_MAX_PENETRATION, S_REBUILDS, S_STEPS, element_radius)
 from .errors import DivergenceError, ModelError
 from .model import NetModel
 from .stability import StableStep, stable_step
@@ -116,6 +117,18 @@ class Solver:
         target = self.target_kinetic_energy()
         return {'kinetic_j': kinetic, 'elastic_j': elastic, 'potential_j': potential,
                 'target_kinetic_j': target, 'total_j': kinetic + elastic + potential + target}
+
+    def contact_summary(self) -> dict | None:
+        """Broad-phase candidate pairs per step and the fraction that were real contacts."""
+        if not self.self_contact:
+            return None
+        st = self.contact_stats
+        steps = max(st[S_STEPS], 1.0)
+        return {'candidate_pairs_per_step': float(st[S_CANDIDATES] / steps),
+                'contacts_per_step': float(st[S_ACTIVE] / steps),
+                'real_contact_fraction': float(st[S_ACTIVE] / max(st[S_CANDIDATES], 1.0)),
+                'rebuilds': int(st[S_REBUILDS]), 'steps': int(st[S_STEPS]),
+                'max_penetration_m': float(st[S_MAX_PENETRATION])}
 
     def target_omega(self) -> np.ndarray:
         """Target angular velocity (rad/s, launcher frame)."""
