@@ -1,0 +1,90 @@
+"""The capture mission: conservation with a free target, wing strike, the wrap criterion."""
+import numpy as np
+import pytest
+
+from tethernet_ros.config import load_config
+from tethernet_ros.model import build_model
+from tethernet_ros.outcome import body_far_face
+from tethernet_ros.reference import PAPER_BASELINE, TOLERANCE
+from tethernet_ros.simulation import ensemble_seeds, ensemble_summary, simulate
+from tethernet_ros.solver import Solver
+
+from conftest import CONFIG_DIR
+
+MISSION = CONFIG_DIR / 'default.yaml'
+
+
+def test_contact_conserves_momentum_of_net_plus_free_target():
+    """No external force: the net hits and wraps a free, spinning target with friction on
+    both contacts; linear and angular momentum of net plus target stay put to 1e-6."""
+    cfg = load_config(MISSION, ['solver.duration_s=2.3'])
+    s = Solver(build_model(cfg, 0), cfg)
+    p0, l0 = s.momentum(), s.angular_momentum()
+    while s.time_s < 2.3:
+        s.advance(50)
+    assert s.events[0] > 0  # the net did touch the target
+    assert np.linalg.norm(s.tstate[3:6]) > 1e-3  # and pushed it
+    assert np.linalg.norm(s.momentum() - p0) <= 1e-6 * np.linalg.norm(p0)
+    assert np.linalg.norm(s.angular_momentum() - l0) <= 1e-6 * np.linalg.norm(l0)
+
+
+@pytest.fixture(scope='module')
+def mission():
+    return simulate(load_config(MISSION))
+
+
+def test_default_mission_captures(mission):
+    out = mission.outcome
+    assert out['result'] == 'captured' and out['captured'] and out['wrapped']
+    assert not out['wing_strike'] and not out['missed']
+    assert 1.0 < out['first_contact_s'] < out['wrap_time_s'] < 4.0
+    assert out['spin_before_deg_s'] == pytest.approx(15.0)
+    assert 0 < out['spin_after_deg_s'] < 15.0  # the net despins the target
+    assert out['peak_contact_force_n'] > 0
+
+
+def test_wrap_criterion_holds_in_the_geometry(mission):
+    """At the reported wrap time, check the criterion from the recorded frames directly."""
+    cfg, m, out = mission.config, mission.model, mission.outcome
+    k = int(np.searchsorted(mission.time_s, out['wrap_time_s']))
+    from tethernet_ros.target import build_target
+    far = body_far_face(build_target(cfg), mission.target_states[k:k + 1], m.launch_axis)[0]
+    blocks_x = mission.positions[k, m.block_nodes, 0]
+    assert np.sum(blocks_x > far) >= cfg.capture.wrap_blocks
+    # the body's far face is where the geometry says: centre + half depth (it spins about z)
+    state = mission.target_states[k]
+    assert state[0] < far <= state[0] + np.hypot(cfg.target.body_x_m, cfg.target.body_y_m) / 2
+    # and the net touched the body before then, for at least the required time
+    assert out['wrap_time_s'] - out['first_contact_s'] >= cfg.capture.wrap_contact_s
+    assert out['longest_body_contact_s'] >= cfg.capture.wrap_contact_s
+
+
+def test_a_launch_aimed_at_a_wing_is_a_wing_strike():
+    cfg = load_config(MISSION, ['target.offset_z_m=-7.5', 'solver.duration_s=2.5'])
+    out = simulate(cfg).outcome
+    assert out['wing_strike'] and not out['captured'] and out['result'] == 'wing strike'
+    x, y, z = out['wing_strike_point_m']
+    # on the +z wing of the shifted target (it spins about z, so its z span does not move)
+    t = cfg.target
+    wing_lo = t.offset_z_m + t.body_z_m / 2 + t.wing_gap_m
+    tol = 0.01
+    assert wing_lo - tol <= z <= wing_lo + t.wing_span_m + tol
+    assert np.hypot(x - t.distance_m, y) <= np.hypot(t.wing_width_m, t.wing_thickness_m) / 2 + tol
+    assert out['wing_strike_time_s'] == pytest.approx(out['first_contact_s'], abs=0.5)
+
+
+def test_a_launch_far_off_target_misses():
+    cfg = load_config(MISSION, ['target.offset_y_m=30', 'solver.duration_s=2.5'])
+    out = simulate(cfg).outcome
+    assert out['missed'] and out['first_contact_s'] is None and out['result'] == 'missed'
+
+
+def test_reference_indices_stay_in_tolerance_with_self_contact(paper_config_path):
+    cfg = load_config(paper_config_path, ['contact.self_enabled=true'])
+    stats = ensemble_summary([simulate(cfg, seed=s).summary()
+                              for s in ensemble_seeds(cfg.run.seed, 8)])
+    for key in ('max_long_side_m', 'max_short_side_m', 'max_area_m2', 'deployment_distance_m'):
+        assert stats[key]['mean'] == pytest.approx(PAPER_BASELINE[key], abs=TOLERANCE[key])
+    for got, ref in zip(stats['shape_preserving_m'], PAPER_BASELINE['shape_preserving_m']):
+        assert got['mean'] == pytest.approx(ref, abs=TOLERANCE['shape_preserving_m'])
+    assert stats['contact']['candidate_pairs_per_step']['mean'] > 0
