@@ -21,20 +21,23 @@ from tethernet_ros.model import build_model  # noqa: E402
 from tethernet_ros.solver import Solver, steps_per_interval  # noqa: E402
 
 REPEATS = 5
+CONTACT_REPEATS = 3  # contact rows are slow; median of 3
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
+MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 
 
-def _solver(subdivisions: int) -> Solver:
-    cfg = load_config(CONFIG, [f'net.subdivisions={subdivisions}'])
+def _solver(subdivisions: int, config: Path = CONFIG) -> Solver:
+    cfg = load_config(config, [f'net.subdivisions={subdivisions}'])
     return Solver(build_model(cfg, 0), cfg)
 
 
-def kernel_row(subdivisions: int) -> dict:
-    """A whole deployment (solver.duration_s), stepped as `simulate` does, without recording."""
+def kernel_row(subdivisions: int, config: Path = CONFIG) -> dict:
+    """A whole run (solver.duration_s), stepped as `simulate` does, without recording."""
     times = []
-    for _ in range(REPEATS):
-        s = _solver(subdivisions)
-        cfg = load_config(CONFIG)
+    contact = config != CONFIG
+    for _ in range(CONTACT_REPEATS if contact else REPEATS):
+        s = _solver(subdivisions, config)
+        cfg = load_config(config)
         stride = steps_per_interval(s.dt_s, cfg.solver.record_interval_s)
         chunks = int(round(cfg.solver.duration_s / (stride * s.dt_s)))
         t0 = time.perf_counter()
@@ -43,10 +46,13 @@ def kernel_row(subdivisions: int) -> dict:
         times.append((time.perf_counter() - t0) / (chunks * stride * s.dt_s))
     wall = statistics.median(times)
     steps_per_sim_s = 1.0 / s.dt_s
-    return {'subdivisions': subdivisions, 'contact': False, 'elements': s.model.n_elements,
-            'nodes': s.model.n_nodes, 'dt_s': s.dt_s, 'wall_s_per_sim_s': wall,
-            'real_time_factor': 1.0 / wall,
-            'ns_per_element_step': wall / steps_per_sim_s / s.model.n_elements * 1e9}
+    row = {'subdivisions': subdivisions, 'contact': contact, 'case': config.name,
+           'elements': s.model.n_elements, 'nodes': s.model.n_nodes, 'dt_s': s.dt_s,
+           'wall_s_per_sim_s': wall, 'real_time_factor': 1.0 / wall,
+           'ns_per_element_step': wall / steps_per_sim_s / s.model.n_elements * 1e9}
+    if contact:
+        row.update(s.contact_summary())
+    return row
 
 
 def numpy_row(subdivisions: int, kernel: dict) -> dict:
@@ -86,6 +92,12 @@ def main() -> None:
     kernels.warm_up()
     rows = [kernel_row(n) for n in (1, 2, 4)]
     ref = [numpy_row(r['subdivisions'], r) for r in rows]
+    truss = {r['subdivisions']: r['wall_s_per_sim_s'] for r in rows}
+    for n in (1, 4):
+        row = kernel_row(n, MISSION)
+        row['step_cost_vs_truss_only'] = (row['wall_s_per_sim_s'] * row['dt_s']) / (
+            truss[n] * row['dt_s'])
+        rows.append(row)
     print(json.dumps({'benchmark': 'solver', 'repeats': REPEATS, 'config': CONFIG.name,
                       'threads': 1, 'python': platform.python_version(),
                       'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref},

@@ -64,3 +64,11 @@ tethernet_capture:
     run:
       seed: 0
       ensemble: 1
+    node:
+      real_time_factor: 1.0
+      step_rate_hz: 100.0
+      markers_rate_hz: 30.0
+      blocks_rate_hz: 100.0
+      metrics_rate_hz: 20.0
+      diagnostics_rate_hz: 2.0
+      tension_scale_n: 10.0

@@ -57,6 +57,15 @@ def _print_table(summary: dict) -> None:
     for kind, peak in summary['peak_tension_n'].items():
         print(f"{'peak tension ' + kind + ' (N)':24s} {_fmt(peak):46s} "
               f"{_fmt(PAPER_BASELINE['peak_tension_n'][kind])}")
+    outcome = summary.get('outcome')
+    if outcome and 'results' in outcome:
+        print(f"{'capture outcomes':24s} {outcome['results']}")
+    elif outcome:
+        print(f"{'capture outcome':24s} {outcome['result']}: first contact "
+              f"{_fmt(outcome['first_contact_s'])} s, wrapped at {_fmt(outcome['wrap_time_s'])} s, "
+              f"wing strike {outcome['wing_strike']}, spin {outcome['spin_before_deg_s']:.2f} -> "
+              f"{outcome['spin_after_deg_s']:.2f} deg/s, peak contact force "
+              f"{outcome['peak_contact_force_n']:.0f} N")
     mean = lambda v: v['mean'] if isinstance(v, dict) else v  # noqa: E731
     print(f"dt {mean(summary['dt_s']) * 1e3:.4g} ms (stable {mean(summary['stable_dt_s']) * 1e3:.4g}"
           f" ms), {mean(summary['elements']):.0f} elements, "

@@ -118,6 +118,19 @@ class EnvironmentConfig:
 
 
 @dataclass(frozen=True)
+class NodeConfig:
+    """The capture node's timing and publishing (applied at once; the CLI ignores them)."""
+    real_time_factor: float = spec(1.0, 0.0, 100.0, 'simulated seconds per wall second; '
+                                   '0 = as fast as possible')
+    step_rate_hz: float = spec(100.0, 1.0, 1000.0, 'timer rate of the stepping loop')
+    markers_rate_hz: float = spec(30.0, 0.1, 200.0, 'rate of ~/net_markers')
+    blocks_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of the block state topics')
+    metrics_rate_hz: float = spec(20.0, 0.1, 200.0, 'rate of ~/metrics')
+    diagnostics_rate_hz: float = spec(2.0, 0.1, 50.0, 'rate of /diagnostics')
+    tension_scale_n: float = spec(10.0, 0.01, 1e4, 'tension drawn fully red in the markers')
+
+
+@dataclass(frozen=True)
 class RunConfig:
     seed: int = spec(0, 0, 2**31 - 1, 'seed of the stowed-state perturbation')
     ensemble: int = spec(1, 1, 1000, 'number of seeded perturbations a run is averaged over')
@@ -133,6 +146,7 @@ class Config:
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    node: NodeConfig = field(default_factory=NodeConfig)
 
     def flat(self) -> dict[str, Any]:
         """Every key as 'section.name' -> value."""

@@ -83,7 +83,10 @@ def node_budgets(v, skin, horizon_s, frame, budget):
 
 @njit(cache=True, boundscheck=False)
 def build_pairs(x, elem_i, elem_j, radius, budget, folded):
-    """Candidate element pairs (k, 2), sorted, non-adjacent, whose inflated boxes overlap.
+    """Candidate element pairs (k, 2): non-adjacent, closer than their radii plus budgets.
+
+    Boxes inflated by radius + budget are swept for overlaps, then each overlapping pair's
+    exact segment distance is tested, which keeps the list tight when the net is bunched.
 
     Folded elements take no part: until a tether has been pulled straight its chord is not
     where the tether is, and the rubbing of its folds is the unfolding resistance.
@@ -92,18 +95,19 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
     ne = live.shape[0]
     lo = np.empty((ne, 3))
     hi = np.empty((ne, 3))
+    pads = np.empty(ne)
     if ne < 2:
         return np.zeros((0, 2), np.int64)
     for p in range(ne):
         e = live[p]
         i = elem_i[e]
         j = elem_j[e]
-        pad = radius[e] + max(budget[i], budget[j])
+        pads[p] = radius[e] + max(budget[i], budget[j])
         for k in range(3):
             a = x[i, k]
             b = x[j, k]
-            lo[p, k] = min(a, b) - pad
-            hi[p, k] = max(a, b) + pad
+            lo[p, k] = min(a, b) - pads[p]
+            hi[p, k] = max(a, b) + pads[p]
     # sweep along the axis where the boxes spread most
     best, axis = -1.0, 0
     for k in range(3):
@@ -117,8 +121,10 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
     slo = np.empty((ne, 3))
     shi = np.empty((ne, 3))
     ends = np.empty((ne, 2), np.int64)
+    pad = np.empty(ne)
     for p in range(ne):
         e = order[p]
+        pad[p] = pads[e]
         slo[p, 0], slo[p, 1], slo[p, 2] = lo[e, axis], lo[e, k1], lo[e, k2]
         shi[p, 0], shi[p, 1], shi[p, 2] = hi[e, axis], hi[e, k1], hi[e, k2]
         ends[p, 0] = elem_i[live[e]]
@@ -140,13 +146,22 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
             bj = ends[q, 1]
             if ai == bi or ai == bj or aj == bi or aj == bj:
                 continue
+            # exact test: can the two tethers touch before the next rebuild?
+            ea = live[order[p]]
+            eb = live[order[q]]
+            s, u = closest_params(x[ai, 0], x[ai, 1], x[ai, 2], x[aj, 0], x[aj, 1], x[aj, 2],
+                                  x[bi, 0], x[bi, 1], x[bi, 2], x[bj, 0], x[bj, 1], x[bj, 2])
+            gx = (1 - s) * x[ai, 0] + s * x[aj, 0] - (1 - u) * x[bi, 0] - u * x[bj, 0]
+            gy = (1 - s) * x[ai, 1] + s * x[aj, 1] - (1 - u) * x[bi, 1] - u * x[bj, 1]
+            gz = (1 - s) * x[ai, 2] + s * x[aj, 2] - (1 - u) * x[bi, 2] - u * x[bj, 2]
+            reach = pad[p] + pad[q]
+            if gx * gx + gy * gy + gz * gz > reach * reach:
+                continue
             if count == cap:
                 grown = np.empty((2 * cap, 2), np.int64)
                 grown[:cap] = pairs
                 pairs = grown
                 cap *= 2
-            ea = live[order[p]]
-            eb = live[order[q]]
             pairs[count, 0] = min(ea, eb)
             pairs[count, 1] = max(ea, eb)
             count += 1

@@ -84,3 +84,20 @@ def capture_outcome(cfg: Config, model: NetModel, target: TargetModel, time_s: n
         'peak_contact_force_n': float(last[E_PEAK_FORCE]),
         'target_speed_after_mps': float(np.linalg.norm(states[-1, 3:6])),
     }
+
+
+def live_state(cfg: Config, model: NetModel, target: TargetModel, x: np.ndarray,
+               tstate: np.ndarray, events: np.ndarray, time_s: float) -> str:
+    """The capture state at this instant: 'deploying', 'contact', 'captured' or
+    'wing strike' (the same criteria as `capture_outcome`)."""
+    if events[E_FIRST_WING] >= 0:
+        return 'wing strike'
+    if events[E_FIRST_CONTACT] < 0:
+        return 'deploying'
+    far = body_far_face(target, tstate[None], model.launch_axis)[0]
+    behind = int(np.sum(x[model.block_nodes] @ model.launch_axis > far))
+    touching = events[E_LAST_BODY] >= 0 and time_s - events[E_LAST_BODY] <= STREAK_GAP_S
+    streak = time_s - events[E_STREAK_START] if touching else 0.0
+    if behind >= cfg.capture.wrap_blocks and streak >= cfg.capture.wrap_contact_s:
+        return 'captured'
+    return 'contact'
