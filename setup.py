@@ -12,7 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.rviz')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
     ],
     package_data={PACKAGE: ['py.typed']},
     python_requires='>=3.10,<3.13',
@@ -39,6 +40,7 @@ setup(
     entry_points={
         'console_scripts': [
             'tethernet = tethernet_ros.cli:main',
+            'capture_node = tethernet_ros.node:main',
         ],
     },
 )

@@ -189,11 +189,18 @@ def energies(x, v, mass, elem_i, elem_j, rest_length, stiffness, gravity, x_ref)
 
 
 def warm_up() -> None:
-    """Compile (or load from cache) the kernels on a two-node problem."""
+    """Compile (or load from the cache) every kernel on a two-node problem."""
     x = np.zeros((2, 3))
     x[1, 0] = 1.1
-    advance(x, np.zeros((2, 3)), np.ones(2), np.array([0], np.uint64),
-            np.array([1], np.uint64), np.ones(1), np.ones(1), np.zeros(1), np.ones(1),
+    ei, ej = np.array([0], np.uint64), np.array([1], np.uint64)
+    one = np.ones(1)
+    args = (x, np.zeros((2, 3)), np.ones(2), ei, ej, one, one, np.zeros(1), one,
             np.ones(1, np.bool_), 0.0, np.zeros(3), 1e-3, 1, np.zeros((2, 3)), np.zeros(1))
-    energies(x, np.zeros((2, 3)), np.ones(2), np.array([0], np.uint64), np.array([1], np.uint64),
-             np.ones(1), np.ones(1), np.zeros(3), x)
+    advance(*args)
+    tstate = np.zeros(13)
+    tstate[6] = 1.0
+    advance_contact(*args, 0.0, True, np.full(1, 1e-3), np.zeros((0, 2), np.int64), x.copy(),
+                    np.zeros(4), np.zeros(2), np.array([0.2, 0.01, 0.01]), np.zeros(5), True,
+                    np.full(2, 1e-3), tstate, np.array([1.0, 1.0, 1.0, 1.0, 0.3, 1.0]),
+                    np.array([[0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 0.0]]), np.zeros(10))
+    energies(x, np.zeros((2, 3)), np.ones(2), ei, ej, one, one, np.zeros(3), x)

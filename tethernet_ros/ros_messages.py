@@ -134,8 +134,8 @@ def metrics(values: dict, time_s: float) -> JointState:
                       position=[float(values.get(n, -1.0)) for n in METRIC_NAMES])
 
 
-def diagnostics(level: int, state: str, values: dict, time_s: float) -> DiagnosticArray:
-    status = DiagnosticStatus(level=bytes([level]), name='tethernet_capture: solver',
+def diagnostics(level: bytes, state: str, values: dict, time_s: float) -> DiagnosticArray:
+    status = DiagnosticStatus(level=level, name='tethernet_capture: solver',
                               message=state, hardware_id='tethernet_ros',
                               values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
     return DiagnosticArray(header=Header(stamp=stamp(time_s)), status=[status])

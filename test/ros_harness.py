@@ -1,0 +1,115 @@
+"""A real capture_node in a subprocess, and a second rclpy node in the test talking to it."""
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+
+NODE = '/tethernet_capture'
+EXE = Path(sys.executable).parent / 'capture_node'
+_domains = itertools.count()
+
+
+def fresh_domain_id() -> int:
+    """A ROS_DOMAIN_ID of this test process's own, different for every node started."""
+    return 1 + (os.getpid() * 13 + next(_domains)) % 100
+
+
+class NodeProcess:
+    def __init__(self, params_file: Path, *overrides: str, domain_id: int):
+        args = [str(EXE), '--ros-args', '--params-file', str(params_file)]
+        for o in overrides:
+            args += ['-p', o]
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id),
+               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+        self.proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+
+    def stop(self, sig=signal.SIGINT, timeout=20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        return self.proc.returncode
+
+    def output(self) -> str:
+        return self.proc.stdout.read() if self.proc.stdout else ''
+
+
+class Collector:
+    """Every message of one topic, with an event per arrival."""
+
+    def __init__(self):
+        self.messages = []
+        self._cond = threading.Condition()
+
+    def __call__(self, msg):
+        with self._cond:
+            self.messages.append(msg)
+            self._cond.notify_all()
+
+    def wait_for(self, predicate, timeout=10.0):
+        """Wait until predicate(messages) is truthy; return its value (or raise)."""
+        with self._cond:
+            ok = self._cond.wait_for(lambda: predicate(self.messages), timeout)
+            if not ok:
+                raise TimeoutError(f'condition not met in {timeout} s '
+                                   f'({len(self.messages)} messages)')
+            return predicate(self.messages)
+
+    def latest(self, timeout=10.0):
+        return self.wait_for(lambda m: m[-1] if m else None, timeout)
+
+
+class Client:
+    def __init__(self, domain_id: int):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('tethernet_test_client', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def subscribe(self, msg_type, topic: str, depth: int = 1000) -> Collector:
+        collector = Collector()
+        self.node.create_subscription(msg_type, topic, collector, depth)
+        return collector
+
+    def call(self, srv_type, name: str, request=None, timeout=15.0):
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {name} not available')
+        future = client.call_async(request or srv_type.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            raise TimeoutError(f'no answer from {name}')
+        return future.result()
+
+    def set_parameter(self, name: str, value):
+        if isinstance(value, bool):
+            pv = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        elif isinstance(value, int):
+            pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+        else:
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+        return self.call(SetParameters, f'{NODE}/set_parameters', request).results[0]
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

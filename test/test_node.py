@@ -1,0 +1,161 @@
+"""The capture node, started from its console entry point, driven over DDS."""
+import math
+import signal
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from conftest import CONFIG_DIR
+from ros_harness import NODE, Client, NodeProcess, fresh_domain_id
+
+MISSION = CONFIG_DIR / 'default.yaml'
+
+
+def _t(clock_msg) -> float:
+    return clock_msg.clock.sec + 1e-9 * clock_msg.clock.nanosec
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+class Session:
+    def __init__(self, *overrides):
+        domain = fresh_domain_id()
+        self.process = NodeProcess(MISSION, *overrides, domain_id=domain)
+        self.client = Client(domain)
+        self.client.call(Trigger, f'{NODE}/reset', timeout=30.0)  # waits for the node
+
+    def trigger(self, name):
+        return self.client.call(Trigger, f'{NODE}/{name}')
+
+    def pause(self, value):
+        return self.client.call(SetBool, f'{NODE}/pause', SetBool.Request(data=value))
+
+    def close(self, sig=signal.SIGINT):
+        self.client.close()
+        return self.process.stop(sig)
+
+
+@pytest.fixture(scope='module')
+def session():
+    s = Session()
+    yield s
+    assert s.close() == 0, s.process.output()
+
+
+def test_markers_have_the_expected_counts(session):
+    markers = session.client.subscribe(MarkerArray, f'{NODE}/net_markers')
+    msg = markers.latest(timeout=15.0)
+    by_id = {(m.ns, m.id): m for m in msg.markers}
+    lines, nodes, blocks = by_id[('tethernet', 0)], by_id[('tethernet', 1)], by_id[('tethernet', 2)]
+    assert lines.type == Marker.LINE_LIST and len(lines.points) == 2 * 440
+    assert len(lines.colors) == len(lines.points)
+    assert nodes.type == Marker.POINTS and len(nodes.points) == 241
+    assert blocks.type == Marker.SPHERE_LIST and len(blocks.points) == 10
+    cubes = [m for m in msg.markers if m.ns == 'target']
+    assert len(cubes) == 3 and all(m.type == Marker.CUBE for m in cubes)
+    assert {m.header.frame_id for m in msg.markers} == {'launcher'}
+
+
+def test_launch_clock_pause_resume_reset(session):
+    c = session.client
+    clock = c.subscribe(Clock, '/clock')
+    blocks = c.subscribe(JointState, f'{NODE}/blocks/state')
+    assert session.trigger('reset').success
+    assert not session.pause(True).success  # nothing to pause while idle
+    assert session.trigger('launch').success
+    again = session.trigger('launch')
+    assert not again.success and 'call ~/reset first' in again.message
+    # the blocks fly away at about the launch speed
+    start = blocks.wait_for(lambda m: next((x for x in m if _stamp(x) > 0.0), None))
+    later = blocks.wait_for(lambda m: next((x for x in m if _stamp(x) >= _stamp(start) + 0.05),
+                                           None))
+    speed = [(b - a) / (_stamp(later) - _stamp(start))
+             for a, b in zip(start.position, later.position)]
+    assert all(20.0 < v < 31.0 for v in speed), speed
+    assert max(later.velocity) == pytest.approx(30.0, abs=10.0)
+    # the clock advances monotonically, at about real time
+    clock.wait_for(lambda m: _t(m[-1]) > 0.6)
+    times = [_t(m) for m in clock.messages]
+    assert all(b >= a for a, b in zip(times, times[1:]))
+    # pause: the clock stops; resume: it moves again
+    assert session.pause(True).success
+    n = len(clock.messages)
+    held = _t(clock.latest())
+    time.sleep(0.5)  # a measurement window, not synchronisation
+    assert len(clock.messages) > n and _t(clock.latest()) == held
+    assert session.pause(False).success
+    clock.wait_for(lambda m: _t(m[-1]) > held + 0.1)
+    # reset: back to idle at t = 0
+    assert session.trigger('reset').success
+    clock.wait_for(lambda m: _t(m[-1]) == 0.0)
+
+
+def test_bad_parameter_is_refused_with_its_range(session):
+    result = session.client.set_parameter('launch.speed_mps', 900.0)
+    assert not result.successful
+    assert '500' in result.reason  # the allowed range reaches the client
+    result = session.client.set_parameter('net.mesh_m', 0.7)
+    assert not result.successful and 'whole multiple' in result.reason
+
+
+def test_valid_parameter_takes_effect_after_reset(session):
+    blocks = session.client.subscribe(JointState, f'{NODE}/blocks/state')
+    assert session.client.set_parameter('launch.speed_mps', 20.0).successful
+    assert session.trigger('reset').success
+    assert session.trigger('launch').success
+    moving = blocks.wait_for(lambda m: next((x for x in m if _stamp(x) > 0.0), None))
+    assert max(moving.velocity) == pytest.approx(20.0, abs=2.0)
+    assert session.client.set_parameter('launch.speed_mps', 30.0).successful
+    assert session.trigger('reset').success
+
+
+def test_survives_200_rapid_service_calls(session):
+    clock = session.client.subscribe(Clock, '/clock')
+    answers = []
+    for k in range(200):  # launch, launch again (refused), pause, resume, reset, ...
+        step = k % 5
+        if step in (0, 1):
+            answers.append(session.trigger('launch').success)
+        elif step == 4:
+            answers.append(session.trigger('reset').success)
+        else:
+            answers.append(session.pause(step == 2).success)
+    assert answers == [True, False, True, True, True] * 40
+    assert session.process.proc.poll() is None
+    n = len(clock.messages)
+    clock.wait_for(lambda m: len(m) > n + 5)
+
+
+def test_divergence_stops_the_run_and_reset_recovers():
+    s = Session('target.enabled:=false', 'contact.self_enabled:=false',
+                'solver.cfl_fraction:=1.0', 'solver.damping_ratio:=0.0',
+                'launch.unfold_resistance_n:=0.0', 'solver.duration_s:=20.0',
+                'node.real_time_factor:=0.0')
+    try:
+        diag = s.client.subscribe(DiagnosticArray, '/diagnostics')
+        assert s.trigger('launch').success
+        error = diag.wait_for(lambda m: next(
+            (d for d in m if d.status[0].level == DiagnosticStatus.ERROR), None), timeout=60.0)
+        assert error.status[0].message == 'diverged'
+        assert 'diverged' in {kv.key: kv.value for kv in error.status[0].values}['error']
+        assert s.trigger('reset').success
+        diag.wait_for(lambda m: m[-1].status[0].message == 'idle'
+                      and m[-1].status[0].level == DiagnosticStatus.OK, timeout=15.0)
+    finally:
+        assert s.close(signal.SIGTERM) == 0
+
+
+def test_bad_params_file_value_exits_2(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(MISSION.read_text().replace('speed_mps: 30.0', 'speed_mps: 900.0'))
+    proc = NodeProcess(bad, domain_id=fresh_domain_id())
+    assert proc.proc.wait(60) == 2
+    out = proc.output()
+    assert 'launch.speed_mps' in out and 'Traceback' not in out
