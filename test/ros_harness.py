@@ -80,8 +80,14 @@ class Client:
         self.node = rclpy.create_node('tethernet_test_client', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except Exception:  # the executor is being torn down by close()
+            pass
 
     def subscribe(self, msg_type, topic: str, depth: int = 1000) -> Collector:
         collector = Collector()
@@ -111,5 +117,6 @@ class Client:
 
     def close(self):
         self.executor.shutdown()
+        self._thread.join(timeout=10.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -5,10 +5,13 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import ListParameters
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
+
+from tethernet_ros.config import FIELDS
 
 from conftest import CONFIG_DIR
 from ros_harness import NODE, Client, NodeProcess, fresh_domain_id
@@ -159,3 +162,27 @@ def test_bad_params_file_value_exits_2(tmp_path):
     assert proc.proc.wait(60) == 2
     out = proc.output()
     assert 'launch.speed_mps' in out and 'Traceback' not in out
+
+
+def test_readme_lists_every_topic_service_and_parameter():
+    from tethernet_ros.node import interface_markdown
+    readme = (CONFIG_DIR.parent / 'README.md').read_text()
+    block = readme.split('<!-- ros-interface:start -->\n')[1].split('<!-- ros-interface:end -->')[0]
+    assert block == interface_markdown()
+
+
+def test_node_advertises_what_the_readme_says(session):
+    from tethernet_ros.node import SERVICES, TOPICS
+    node = session.client.node
+    deadline = time.monotonic() + 15.0
+    want = {n.replace('~', NODE).replace('<k>', '3') for n, _, _ in TOPICS}
+    while time.monotonic() < deadline:
+        topics = {name for name, _ in node.get_topic_names_and_types()}
+        if want <= topics:
+            break
+        time.sleep(0.1)  # graph discovery has no event to await
+    assert want <= topics
+    services = {name for name, _ in node.get_service_names_and_types()}
+    assert {n.replace('~', NODE) for n, _, _ in SERVICES} <= services
+    params = session.client.call(ListParameters, f'{NODE}/list_parameters').result.names
+    assert set(FIELDS) <= set(params)

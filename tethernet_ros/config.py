@@ -299,11 +299,13 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
 
 def reference_markdown() -> str:
     """The config reference table (README), generated from the schema."""
-    lines = ['| key | default | allowed | meaning |', '|---|---|---|---|']
+    lines = ['| key | default | allowed | meaning | node: applies |', '|---|---|---|---|---|']
     for key, f in FIELDS.items():
         default = (f'{f.default:g}' if isinstance(f.default, float)
                    else str(f.default).lower() if isinstance(f.default, bool) else f'{f.default}')
-        lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} |")
+        applies = 'at once' if key.startswith('node.') else 'on ~/reset'
+        lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} "
+                     f"| {applies} |")
     return '\n'.join(lines) + '\n'
 
 

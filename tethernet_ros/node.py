@@ -63,6 +63,19 @@ SERVICES = [
 ]
 
 
+def interface_markdown() -> str:
+    """The README's topic and service tables, generated from TOPICS and SERVICES."""
+    lines = ['| topic | type | rate | content |', '|---|---|---|---|']
+    rates = {'/clock': 'every tick (node.step_rate_hz)', '~/net_markers': 'node.markers_rate_hz',
+             '~/metrics': 'node.metrics_rate_hz', '/diagnostics': 'node.diagnostics_rate_hz'}
+    for name, kind, what in TOPICS:
+        rate = rates.get(name, 'node.blocks_rate_hz')
+        lines.append(f'| `{name}` | `{kind}` | {rate} | {what} |')
+    lines += ['', '| service | type | does |', '|---|---|---|']
+    lines += [f'| `{name}` | `{kind}` | {what} |' for name, kind, what in SERVICES]
+    return '\n'.join(lines) + '\n'
+
+
 class CaptureNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)

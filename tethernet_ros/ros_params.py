@@ -11,11 +11,11 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 
 from .config import FIELDS, Config, describe_range
 
-APPLY_AT_ONCE = 'node.'  # node.* keys apply at once; every other key on the next ~/reset
 
 
 def applies_at_once(key: str) -> bool:
-    return key.startswith(APPLY_AT_ONCE)
+    """node.* keys apply at once; every other key on the next ~/reset (README table)."""
+    return key.startswith('node.')
 
 
 def descriptor(key: str) -> ParameterDescriptor:

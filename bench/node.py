@@ -1,0 +1,72 @@
+"""Capture-node benchmark: prints one JSON object. Run: python bench/node.py
+
+For subdivisions 1 and 2, the default mission (contact on), markers at 30 Hz and block states
+at 100 Hz: the real-time factor held at a target of 1 over WINDOW_S of wall time (from /clock)
+and the CPU time the node used; the largest factor it sustains (target 0 = as fast as
+possible); and the time from process start to the first marker (warm numba cache).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'test'))
+from ros_harness import NODE, Client, NodeProcess, fresh_domain_id  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+WINDOW_S = 20.0
+MISSION = ROOT / 'config' / 'default.yaml'
+
+
+def _sim(msg) -> float:
+    return msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def run(subdivisions: int, rtf: float) -> dict:
+    domain = fresh_domain_id()
+    start = time.perf_counter()
+    proc = NodeProcess(MISSION, f'net.subdivisions:={subdivisions}',
+                       f'node.real_time_factor:={rtf}', 'solver.duration_s:=600.0',
+                       domain_id=domain)
+    client = Client(domain)
+    try:
+        markers = client.subscribe(MarkerArray, f'{NODE}/net_markers')
+        markers.latest(timeout=60.0)
+        first_marker_s = time.perf_counter() - start
+        clock = client.subscribe(Clock, '/clock')
+        client.call(Trigger, f'{NODE}/launch')
+        clock.wait_for(lambda m: m and _sim(m[-1]) > 0.0, timeout=30.0)
+        cpu0, wall0, sim0 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
+        time.sleep(WINDOW_S)  # the measurement window
+        cpu1, wall1, sim1 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
+        return {'subdivisions': subdivisions, 'real_time_factor_target': rtf,
+                'real_time_factor_achieved': (sim1 - sim0) / (wall1 - wall0),
+                'sim_s_covered': [sim0, sim1], 'cpu_s_per_wall_s': (cpu1 - cpu0) / (wall1 - wall0),
+                'start_to_first_marker_s': first_marker_s}
+    finally:
+        client.close()
+        proc.stop()
+
+
+def main() -> None:
+    rows = []
+    for sub in (1, 2):
+        rows.append(run(sub, 1.0))
+        rows.append(run(sub, 0.0))
+    print(json.dumps({'benchmark': 'node', 'window_s': WINDOW_S, 'case': MISSION.name,
+                      'markers_hz': 30, 'blocks_hz': 100, 'rows': rows}, indent=2))
+
+
+if __name__ == '__main__':
+    main()
