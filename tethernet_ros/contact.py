@@ -83,7 +83,8 @@ def node_budgets(v, skin, horizon_s, frame, budget):
 
 @njit(cache=True, boundscheck=False)
 def build_pairs(x, elem_i, elem_j, radius, budget, folded):
-    """Candidate element pairs (k, 2): non-adjacent, closer than their radii plus budgets.
+    """Candidate element pairs (k, 2) and their surface gaps (k,) at build time: non-adjacent
+    pairs closer than their radii plus budgets.
 
     Boxes inflated by radius + budget are swept for overlaps, then each overlapping pair's
     exact segment distance is tested, which keeps the list tight when the net is bunched.
@@ -97,7 +98,7 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
     hi = np.empty((ne, 3))
     pads = np.empty(ne)
     if ne < 2:
-        return np.zeros((0, 2), np.int64)
+        return np.zeros((0, 2), np.int64), np.zeros(0)
     for p in range(ne):
         e = live[p]
         i = elem_i[e]
@@ -131,6 +132,7 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
         ends[p, 1] = elem_j[live[e]]
     cap = 4 * ne
     pairs = np.empty((cap, 2), np.int64)
+    gaps = np.empty(cap)
     count = 0
     for p in range(ne):
         top = shi[p, 0]
@@ -155,39 +157,52 @@ def build_pairs(x, elem_i, elem_j, radius, budget, folded):
             gy = (1 - s) * x[ai, 1] + s * x[aj, 1] - (1 - u) * x[bi, 1] - u * x[bj, 1]
             gz = (1 - s) * x[ai, 2] + s * x[aj, 2] - (1 - u) * x[bi, 2] - u * x[bj, 2]
             reach = pad[p] + pad[q]
-            if gx * gx + gy * gy + gz * gz > reach * reach:
+            dist_sq = gx * gx + gy * gy + gz * gz
+            if dist_sq > reach * reach:
                 continue
             if count == cap:
                 grown = np.empty((2 * cap, 2), np.int64)
                 grown[:cap] = pairs
                 pairs = grown
+                more = np.empty(2 * cap)
+                more[:cap] = gaps
+                gaps = more
                 cap *= 2
             pairs[count, 0] = min(ea, eb)
             pairs[count, 1] = max(ea, eb)
+            gaps[count] = math.sqrt(dist_sq) - radius[ea] - radius[eb]
             count += 1
-    return pairs[:count].copy()  # deterministic: a stable sort of the same input
+    # deterministic: a stable sort of the same input
+    return pairs[:count].copy(), gaps[:count].copy()
 
 
 @njit(cache=True, boundscheck=False)
-def needs_rebuild(x, x_build, v, frame, budget, dt):
+def needs_rebuild(x, x_build, v, frame, budget, dt, moved):
     """True if a node, measured in the frame of the last build, may outrun its budget within
     the next step. Two nodes then cannot have closed in on each other by more than the sum
-    of their budgets, so every pair outside the list stays apart."""
+    of their budgets, so every pair outside the list stays apart. Writes each node's
+    displacement in that frame, plus one step, into `moved` (m)."""
     ox, oy, oz = frame[0] * frame[3], frame[1] * frame[3], frame[2] * frame[3]
+    rebuild = False
     for i in range(x.shape[0]):
-        moved = math.sqrt((x[i, 0] - x_build[i, 0] - ox) ** 2
-                          + (x[i, 1] - x_build[i, 1] - oy) ** 2
-                          + (x[i, 2] - x_build[i, 2] - oz) ** 2)
+        d = math.sqrt((x[i, 0] - x_build[i, 0] - ox) ** 2
+                      + (x[i, 1] - x_build[i, 1] - oy) ** 2
+                      + (x[i, 2] - x_build[i, 2] - oz) ** 2)
         step = dt * math.sqrt((v[i, 0] - frame[0]) ** 2 + (v[i, 1] - frame[1]) ** 2
                               + (v[i, 2] - frame[2]) ** 2)
-        if moved + 2.0 * step > budget[i]:
-            return True
-    return False
+        moved[i] = d + step
+        if d + 2.0 * step > budget[i]:
+            rebuild = True
+    return rebuild
 
 
 @njit(cache=True, boundscheck=False)
-def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, mu, dt, reach_step, stats):
+def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, gaps, moved, mu, dt,
+                 reach_step, stats):
     """Apply speculative normal and friction impulses to v (n, 3) for every candidate pair.
+
+    A pair whose build-time gap, less what its nodes have moved since (`moved`), still
+    exceeds one step of approach is skipped without computing its closest points.
 
     Run after the velocity update and before the position update. The contacts found in a
     first pass over the candidates are then relaxed together (sequential impulses with
@@ -208,6 +223,8 @@ def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, mu, dt, reach_st
         b = elem_j[e1]
         c = elem_i[e2]
         d = elem_j[e2]
+        if gaps[p] - max(moved[a], moved[b]) - max(moved[c], moved[d]) > reach_step:
+            continue
         # cheap reject: bounding spheres of the two segments, with one step of approach
         mx = 0.5 * (x[a, 0] + x[b, 0] - x[c, 0] - x[d, 0])
         my = 0.5 * (x[a, 1] + x[b, 1] - x[c, 1] - x[d, 1])

@@ -138,24 +138,25 @@ def max_speed(v):
 @njit(cache=True, boundscheck=False)
 def advance_contact(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping,
                     reduced_mass, folded, unfold_force, gravity, dt, n_steps, force, tension,
-                    time_s, self_on, elem_radius, pairs, x_build, frame, budget,
+                    time_s, self_on, elem_radius, pairs, gaps, x_build, frame, budget, moved,
                     contact_params, stats, target_on, node_radius, tstate, tparams, boxes,
                     events):
     """`advance` with contact, in the stage order: tether forces, velocity update,
     self-contact impulses (rebuilding the candidate list when needed), target contact
-    impulses, position update, target update. Returns (finite, pairs)."""
+    impulses, position update, target update. Returns (finite, pairs, gaps)."""
     for step in range(n_steps):
         truss_forces(x, v, elem_i, elem_j, rest_length, stiffness, damping, reduced_mass,
                      folded, unfold_force, dt, force, tension)
         update_velocity(v, force, inv_mass, gravity, dt)
         if self_on:
-            if needs_rebuild(x, x_build, v, frame, budget, dt):
+            if needs_rebuild(x, x_build, v, frame, budget, dt, moved):
                 node_budgets(v, contact_params[P_SKIN], contact_params[P_HORIZON], frame,
                              budget)
-                pairs = build_pairs(x, elem_i, elem_j, elem_radius, budget, folded)
+                pairs, gaps = build_pairs(x, elem_i, elem_j, elem_radius, budget, folded)
                 x_build[:, :] = x
+                moved[:] = 0.0
                 stats[S_REBUILDS] += 1
-            self_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, pairs,
+            self_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, pairs, gaps, moved,
                          contact_params[P_MU], dt, 2.0 * dt * max_speed(v), stats)
             stats[S_STEPS] += 1
         if target_on:
@@ -165,7 +166,7 @@ def advance_contact(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damp
         frame[3] += dt
         if target_on:
             integrate_target(tstate, tparams, dt)
-    return all_finite(x) and all_finite(v), pairs
+    return all_finite(x) and all_finite(v), pairs, gaps
 
 
 @njit(cache=True, boundscheck=False)
@@ -199,8 +200,9 @@ def warm_up() -> None:
     advance(*args)
     tstate = np.zeros(13)
     tstate[6] = 1.0
-    advance_contact(*args, 0.0, True, np.full(1, 1e-3), np.zeros((0, 2), np.int64), x.copy(),
-                    np.zeros(4), np.zeros(2), np.array([0.2, 0.01, 0.01]), np.zeros(5), True,
+    advance_contact(*args, 0.0, True, np.full(1, 1e-3), np.zeros((0, 2), np.int64), np.zeros(0),
+                    x.copy(), np.zeros(4), np.zeros(2), np.zeros(2), np.array([0.2, 0.01, 0.01]),
+                    np.zeros(5), True,
                     np.full(2, 1e-3), tstate, np.array([1.0, 1.0, 1.0, 1.0, 0.3, 1.0]),
                     np.array([[0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 0.0]]), np.zeros(10))
     energies(x, np.zeros((2, 3)), np.ones(2), ei, ej, one, one, np.zeros(3), x)

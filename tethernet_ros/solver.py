@@ -61,6 +61,8 @@ class Solver:
         np.maximum.at(self.node_radius, m.elem_i, self.elem_radius)
         np.maximum.at(self.node_radius, m.elem_j, self.elem_radius)
         self.pairs = np.zeros((0, 2), np.int64)
+        self._gaps = np.zeros(0)
+        self._moved = np.zeros(m.n_nodes)
         self._x_build = self.x.copy()
         self._frame = np.zeros(4)  # candidate-list reference frame: velocity, elapsed s
         self._budget = np.zeros(m.n_nodes)
@@ -83,12 +85,12 @@ class Solver:
         """Take n_steps; raise DivergenceError on a non-finite state or runaway energy."""
         m = self.model
         if self.self_contact or self.target is not None:
-            finite, self.pairs = kernels.advance_contact(
+            finite, self.pairs, self._gaps = kernels.advance_contact(
                 self.x, self.v, m.inv_mass, self._elem_i, self._elem_j, m.rest_length,
                 m.stiffness, m.damping, m.reduced_mass, self.folded, self.unfold_force,
                 m.gravity, self.dt_s, n_steps, self.force, self.tension, self.time_s,
-                self.self_contact, self.elem_radius, self.pairs, self._x_build,
-                self._frame, self._budget, self.contact_params, self.contact_stats,
+                self.self_contact, self.elem_radius, self.pairs, self._gaps, self._x_build,
+                self._frame, self._budget, self._moved, self.contact_params, self.contact_stats,
                 self.target is not None, self.node_radius, self.tstate, self.tparams,
                 self.boxes, self.events)
         else:
