@@ -81,6 +81,8 @@ def cmd_simulate(args) -> int:
     cfg = load_config(args.config, overrides)
     n = cfg.run.ensemble
     seeds = [cfg.run.seed] if n == 1 else ensemble_seeds(cfg.run.seed, n)
+    from . import kernels
+    kernels.warm_up()  # compile or load the kernels before the clock starts
     results = []
     with tqdm(total=n * cfg.solver.duration_s, delay=1.0, file=sys.stderr, desc='simulate',
               leave=False, bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} '
