@@ -72,3 +72,8 @@ tethernet_capture:
       metrics_rate_hz: 20.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0
+    log:
+      enabled: true
+      directory: runs
+      flush_s: 1.0
+      chunk_kib: 256

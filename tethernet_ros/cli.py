@@ -32,6 +32,17 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument('--seed', type=int, help='base seed (run.seed)')
     sim.add_argument('--out', type=Path, help='write CSV time series and PNG panels here')
     sim.add_argument('--json', action='store_true', help='print one JSON object on stdout')
+    sim.add_argument('--mcap', type=Path, help='also log the run to this ROS 2 MCAP file')
+    sim.add_argument('--from-log', type=Path, metavar='RUN.mcap',
+                     help='re-simulate the run recorded in this log (its config and seed)')
+    log = sub.add_parser('log', help='inspect or repair run logs').add_subparsers(
+        dest='log_command', required=True)
+    info = log.add_parser('info', help='topics, counts, duration, config and result')
+    info.add_argument('path', type=Path)
+    info.add_argument('--json', action='store_true')
+    rec = log.add_parser('recover', help='rewrite a truncated log into a valid, indexed one')
+    rec.add_argument('broken', type=Path)
+    rec.add_argument('fixed', type=Path)
     return p
 
 
@@ -74,12 +85,24 @@ def _print_table(summary: dict) -> None:
 
 def cmd_simulate(args) -> int:
     overrides = list(args.overrides)
+    if args.from_log is not None:
+        from .config import dump_params_file
+        from .log_tools import logged_config
+        text = dump_params_file(logged_config(args.from_log))
+        cfg = load_config(text=text, overrides=overrides)
+        args.config, overrides = None, []
+        return _simulate(args, cfg)
     if args.ensemble is not None:
         overrides.append(f'run.ensemble={args.ensemble}')
     if args.seed is not None:
         overrides.append(f'run.seed={args.seed}')
-    cfg = load_config(args.config, overrides)
+    return _simulate(args, load_config(args.config, overrides))
+
+
+def _simulate(args, cfg) -> int:
     n = cfg.run.ensemble
+    if args.mcap is not None and n > 1:
+        raise ConfigError(f'--mcap logs one run: run.ensemble = {n}, use --ensemble 1')
     seeds = [cfg.run.seed] if n == 1 else ensemble_seeds(cfg.run.seed, n)
     from . import kernels
     kernels.warm_up()  # compile or load the kernels before the clock starts
@@ -99,21 +122,49 @@ def cmd_simulate(args) -> int:
         deployment_panels(results, args.out / 'fig15_deployment.png')
         capture_snapshots(results[0], args.out / 'fig14_snapshots.png')
         (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
+    if args.mcap is not None:
+        from .log_export import write_run
+        log = write_run(results[0], args.mcap)
+        summary['mcap'] = {'path': str(log.path), 'messages': sum(log.counts.values()),
+                           'bytes_per_sim_s': log.path.stat().st_size / cfg.solver.duration_s}
     if args.json:
         print(json.dumps(summary))
     else:
         _print_table(summary)
+        if args.mcap is not None:
+            print(f"logged {summary['mcap']['messages']} messages to {args.mcap}")
         if args.out is not None:
             print(f'wrote {args.out}/: fig15_deployment.png, fig14_snapshots.png, '
                   'timeseries_seed*.csv, summary.json')
     return 0
 
 
+def cmd_log(args) -> int:
+    from .log_tools import info, recover
+    if args.log_command == 'recover':
+        print(f'{args.fixed}: {recover(args.broken, args.fixed)}')
+        return 0
+    report = info(args.path)
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"{report['path']}: {report['messages']} messages over {report['duration_s']:.3f} s "
+          f"(from {report['source']}, tethernet_ros {report['package_version']})")
+    for topic, t in report['topics'].items():
+        print(f"  {topic:44s} {t['type']:40s} {t['messages']}")
+    print('config: ' + ', '.join(f'{k}={v}' for k, v in report['config'].items()))
+    result = report['result'] or {}
+    outcome = result.get('outcome') or {'state': result.get('state')}
+    print('result: ' + json.dumps(outcome))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from .log_tools import LogError
     try:
-        return {'simulate': cmd_simulate}[args.command](args)
-    except (ConfigError, ModelError) as exc:
+        return {'simulate': cmd_simulate, 'log': cmd_log}[args.command](args)
+    except (ConfigError, ModelError, LogError) as exc:
         print(f'tethernet: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
     except DivergenceError as exc:

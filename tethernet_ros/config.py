@@ -131,6 +131,16 @@ class NodeConfig:
 
 
 @dataclass(frozen=True)
+class LogConfig:
+    """Run logs of the capture node (one MCAP file per launch)."""
+    enabled: bool = spec(True, doc='record every published topic to MCAP')
+    directory: str = spec('runs', doc='where the node writes its logs (relative: to its cwd)')
+    flush_s: float = spec(1.0, 0.05, 60.0, 'close a chunk at least this often: at most this '
+                          'much is lost on a SIGKILL')
+    chunk_kib: int = spec(256, 16, 65536, 'close a chunk when it reaches this size')
+
+
+@dataclass(frozen=True)
 class RunConfig:
     seed: int = spec(0, 0, 2**31 - 1, 'seed of the stowed-state perturbation')
     ensemble: int = spec(1, 1, 1000, 'number of seeded perturbations a run is averaged over')
@@ -147,6 +157,7 @@ class Config:
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     run: RunConfig = field(default_factory=RunConfig)
     node: NodeConfig = field(default_factory=NodeConfig)
+    log: LogConfig = field(default_factory=LogConfig)
 
     def flat(self) -> dict[str, Any]:
         """Every key as 'section.name' -> value."""
@@ -176,6 +187,8 @@ def describe_range(key: str) -> str:
     meta = FIELDS[key].metadata
     if isinstance(FIELDS[key].default, bool):
         return 'true or false'
+    if isinstance(FIELDS[key].default, str) and not meta['choices']:
+        return 'a non-empty string'
     if meta['choices']:
         return 'one of ' + ', '.join(map(str, meta['choices']))
     if isinstance(FIELDS[key].default, int):
@@ -195,7 +208,8 @@ def validate_value(key: str, value: Any) -> Any:
             raise ConfigError(f'{key} = {value!r}: must be true or false')
         return value
     if kind is str:
-        if value not in meta['choices']:
+        if meta['choices'] and value not in meta['choices'] or not meta['choices'] and (
+                not isinstance(value, str) or not value):
             raise ConfigError(f'{key} = {value!r}: must be {describe_range(key)}')
         return value
     if isinstance(value, str):  # YAML 1.1 reads '1e6' (no dot) as a string
@@ -274,15 +288,20 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
-    """Load a params-file (or the defaults), apply 'key=value' overrides, validate."""
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = (), *,
+                text: str | None = None) -> Config:
+    """Load a params-file (or its `text`, or the defaults), apply 'key=value' overrides,
+    validate."""
     values = Config().flat()
-    if path is not None:
+    if path is not None and text is None:
         try:
             text = Path(path).read_text()
-            doc = yaml.safe_load(text) or {}
         except OSError as exc:
             raise ConfigError(f'cannot read config {path}: {exc.strerror}') from None
+    path = path if path is not None else '<text>'
+    if text is not None:
+        try:
+            doc = yaml.safe_load(text) or {}
         except yaml.YAMLError as exc:
             raise ConfigError(f'config {path} is not valid YAML: {exc}') from None
         body = doc.get(NODE_NAME, doc.get('/**')) if isinstance(doc, dict) else None
@@ -302,7 +321,8 @@ def reference_markdown() -> str:
     lines = ['| key | default | allowed | meaning | node: applies |', '|---|---|---|---|---|']
     for key, f in FIELDS.items():
         default = (f'{f.default:g}' if isinstance(f.default, float)
-                   else str(f.default).lower() if isinstance(f.default, bool) else f'{f.default}')
+                   else str(f.default).lower() if isinstance(f.default, bool)
+                   else f'`{f.default}`' if isinstance(f.default, str) else f'{f.default}')
         applies = 'at once' if key.startswith('node.') else 'on ~/reset'
         lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} "
                      f"| {applies} |")

@@ -9,9 +9,11 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.serialization import serialize_message
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
@@ -31,6 +33,7 @@ from .errors import ConfigError, DivergenceError, ModelError
 from .metrics import geometry_series
 from .model import build_model
 from .outcome import live_state, spin_deg_s
+from .run_log import RunLog, log_path
 from .ros_params import current_config, declare_all
 from .solver import Solver
 from .target import E_FIRST_CONTACT, E_FIRST_WING, E_LAST_BODY, E_PEAK_FORCE
@@ -110,6 +113,7 @@ class CaptureNode(Node):
 
     # -- model and state ------------------------------------------------------------------
     def _build(self, cfg: Config) -> None:
+        self.close_log()
         self.solver = Solver(build_model(cfg, cfg.run.seed), cfg)
         self.run_cfg = cfg
         self.state = IDLE
@@ -123,7 +127,34 @@ class CaptureNode(Node):
         self._step_wall_s = 0.0
         self.overruns = 0
         self.error = ''
+        self.log: RunLog | None = None
         self._publish_all(force=True)
+
+    # -- run log --------------------------------------------------------------------------
+    def _open_log(self) -> None:
+        log_cfg = self.run_cfg.log
+        if log_cfg.enabled:
+            self.log = RunLog(log_path(Path(log_cfg.directory)), self.run_cfg,
+                              source='capture_node', chunk_bytes=log_cfg.chunk_kib * 1024,
+                              flush_s=log_cfg.flush_s)
+            self.get_logger().info(f'logging this run to {self.log.path}')
+
+    def close_log(self) -> None:
+        """Finalise the run log (summary and index), with the run's state as its result."""
+        log = getattr(self, 'log', None)
+        if log is not None and not log.closed:
+            log.close({'state': self.state, 'sim_time_s': self.sim_time_s,
+                       'error': self.error, 'metrics': self._metric_values()})
+            self.get_logger().info(f'closed run log {log.path}: {sum(log.counts.values())} '
+                                   'messages')
+
+    def _emit(self, publisher, msg) -> None:
+        publisher.publish(msg)
+        if self.log is not None and not self.log.closed:
+            kind = type(msg)
+            type_name = f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
+            self.log.write(publisher.topic_name, type_name, serialize_message(msg),
+                           int(round(self.sim_time_s * 1e9)))
 
     @property
     def running(self) -> bool:
@@ -139,6 +170,7 @@ class CaptureNode(Node):
                 return response
             self.state = DEPLOYING
             self._last_wall = None
+            self._open_log()
             response.success = True
             response.message = f'launched at {self.run_cfg.launch.speed_mps:g} m/s'
         return response
@@ -214,6 +246,8 @@ class CaptureNode(Node):
             self.error = str(exc)
             self.get_logger().error(f'run stopped: {exc}; call ~/reset')
             self.sim_time_s = solver.time_s
+            self._publish_all(force=True)
+            self.close_log()
             return
         wall = time.perf_counter() - t0
         self._step_wall_s = wall / n_steps
@@ -241,6 +275,8 @@ class CaptureNode(Node):
                 self.state = MISSED
             elif self.state in (DEPLOYING, CONTACT):
                 self.state = ENDED
+            self._publish_all(force=True)
+            self.close_log()
 
     def achieved_rtf(self) -> float:
         if len(self._window) < 2:
@@ -258,21 +294,21 @@ class CaptureNode(Node):
     def _publish_all(self, *, force: bool, now: float | None = None) -> None:
         now = time.perf_counter() if now is None else now
         s, t, n = self.solver, self.sim_time_s, self.cfg.node
-        self.pub_clock.publish(ros_messages.clock(t))
+        self._emit(self.pub_clock, ros_messages.clock(t))
         if self._due('markers', n.markers_rate_hz, now, force):
-            self.pub_markers.publish(ros_messages.net_markers(
+            self._emit(self.pub_markers, ros_messages.net_markers(
                 s.model, s.x, s.tension, s.boxes if s.target is not None else None,
                 s.tstate if s.target is not None else None, t, n.tension_scale_n))
         if self._due('blocks', n.blocks_rate_hz, now, force):
             poses, odoms, state = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
-            self.pub_poses.publish(poses)
+            self._emit(self.pub_poses, poses)
             for pub, odom in zip(self.pub_odom, odoms):
-                pub.publish(odom)
-            self.pub_block_state.publish(state)
+                self._emit(pub, odom)
+            self._emit(self.pub_block_state, state)
         if self._due('metrics', n.metrics_rate_hz, now, force):
-            self.pub_metrics.publish(ros_messages.metrics(self._metric_values(), t))
+            self._emit(self.pub_metrics, ros_messages.metrics(self._metric_values(), t))
         if self._due('diagnostics', n.diagnostics_rate_hz, now, force):
-            self.pub_diag.publish(self._diagnostics(t))
+            self._emit(self.pub_diag, self._diagnostics(t))
 
     def _metric_values(self) -> dict:
         s = self.solver
@@ -325,6 +361,8 @@ def main(args: list[str] | None = None) -> int:
         return 2
     finally:
         if node is not None:
+            with node._lock:  # a tick in flight finishes first
+                node.close_log()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

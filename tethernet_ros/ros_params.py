@@ -26,6 +26,8 @@ def descriptor(key: str) -> ParameterDescriptor:
                                additional_constraints=f'allowed {describe_range(key)}')
     if isinstance(f.default, bool):
         desc.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(f.default, str):
+        desc.type = ParameterType.PARAMETER_STRING
     elif isinstance(f.default, int):
         desc.type = ParameterType.PARAMETER_INTEGER
         desc.integer_range = [IntegerRange(from_value=meta['lo'], to_value=meta['hi'], step=0)]

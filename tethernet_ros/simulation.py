@@ -39,6 +39,7 @@ class RunResult:
     contact: dict | None = None          # broad/narrow phase statistics (self-contact on)
     target_states: np.ndarray | None = None  # (T, 13), target on
     target_boxes: np.ndarray | None = None   # (nb, 7) body-frame boxes, target on
+    events_history: np.ndarray | None = None  # (T, N_EVENTS) contact events, target on
     outcome: dict | None = None          # capture outcome, target on
 
     def summary(self) -> dict:
@@ -101,7 +102,8 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         velocities=vel, tension=tension, energy=energy, momentum=momentum, series=series,
         indices=deployment_indices(t, series, nominal), peak_tension_n=peak,
         peak_tension_time_s=peak_time, wall_s=wall, contact=solver.contact_summary(),
-        target_states=states, target_boxes=solver.boxes if targeted else None, outcome=outcome)
+        target_states=states, target_boxes=solver.boxes if targeted else None,
+        events_history=events, outcome=outcome)
 
 
 def ensemble_seeds(seed: int, n: int) -> list[int]:

@@ -1,0 +1,172 @@
+"""Run logs: read back with an independent reader (mcap + mcap-ros2-support, no rclpy)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections import Counter, defaultdict
+
+import pytest
+from mcap.reader import NonSeekingReader, make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from conftest import CONFIG_DIR
+
+MISSION = CONFIG_DIR / 'default.yaml'
+NODE_TOPICS = {'/clock', '/diagnostics', '/tethernet_capture/net_markers',
+               '/tethernet_capture/blocks/poses', '/tethernet_capture/blocks/state',
+               '/tethernet_capture/metrics',
+               *{f'/tethernet_capture/blocks/block_{k}/odom' for k in range(1, 11)}}
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', *args],
+                          capture_output=True, text=True)
+
+
+def _read_all(path):
+    """(topic -> [(log_time_ns, decoded)]) with every schema decoded."""
+    out = defaultdict(list)
+    with open(path, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            out[channel.topic].append((message.log_time, decoded))
+    return out
+
+
+@pytest.fixture(scope='module')
+def cli_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp('log') / 'run.mcap'
+    proc = _cli('simulate', '--mcap', str(path), '--json', '--set', 'solver.duration_s=2.5')
+    assert proc.returncode == 0, proc.stderr
+    return path, json.loads(proc.stdout)
+
+
+def test_cli_log_reads_back_completely(cli_log):
+    path, summary = cli_log
+    topics = _read_all(path)
+    assert set(topics) == NODE_TOPICS
+    assert sum(len(v) for v in topics.values()) == summary['mcap']['messages']
+    frames = len(topics['/clock'])
+    assert frames == round(2.5 / (11 * summary['dt_s'])) + 1  # one per 10 ms record frame
+    for topic, messages in topics.items():
+        times = [t for t, _ in messages]
+        assert times == sorted(times), topic
+    # values equal what the run computed
+    first_state = topics['/tethernet_capture/blocks/state'][0][1]
+    assert max(first_state.velocity) == pytest.approx(30.0)
+    markers = topics['/tethernet_capture/net_markers'][0][1]
+    assert len(markers.markers[0].points) == 2 * summary['elements']
+    metrics = dict(zip(topics['/tethernet_capture/metrics'][-1][1].name,
+                       topics['/tethernet_capture/metrics'][-1][1].position))
+    assert metrics['wrapped'] == 1.0 and metrics['first_contact_s'] == pytest.approx(
+        summary['outcome']['first_contact_s'])
+
+
+def test_cli_log_schemas_are_rosbag2_style(cli_log):
+    path, _ = cli_log
+    with open(path, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    marker = next(s for s in summary.schemas.values()
+                  if s.name == 'visualization_msgs/msg/MarkerArray')
+    text = marker.data.decode()
+    assert marker.encoding == 'ros2msg' and 'MSG: visualization_msgs/MeshFile' in text
+    assert '=' * 80 + '\nMSG: std_msgs/Header' in text
+    for channel in summary.channels.values():
+        assert channel.message_encoding == 'cdr'
+        assert 'offered_qos_profiles' in channel.metadata
+        assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
+
+
+def test_log_info_and_resimulation_from_the_log(cli_log):
+    path, summary = cli_log
+    info = _cli('log', 'info', str(path), '--json')
+    assert info.returncode == 0, info.stderr
+    report = json.loads(info.stdout)
+    assert report['messages'] == summary['mcap']['messages']
+    assert report['result']['outcome']['result'] == summary['outcome']['result']
+    again = _cli('simulate', '--from-log', str(path), '--json')
+    assert again.returncode == 0, again.stderr
+    redo = json.loads(again.stdout)
+    for key in ('max_area_m2', 'max_long_side_m', 'deployment_distance_m', 'outcome'):
+        assert redo[key] == summary[key], key
+
+
+def test_mcap_with_an_ensemble_is_refused(tmp_path):
+    proc = _cli('simulate', '--mcap', str(tmp_path / 'x.mcap'), '--ensemble', '2')
+    assert proc.returncode == 2 and 'use --ensemble 1' in proc.stderr
+
+
+def test_info_on_a_non_log_is_a_clear_error(tmp_path):
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'not an mcap file')
+    proc = _cli('log', 'info', str(bad))
+    assert proc.returncode == 2 and 'tethernet log recover' in proc.stderr
+
+
+# -- the node's logs --------------------------------------------------------------------------
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from ros_harness import NODE, Client, NodeProcess, fresh_domain_id  # noqa: E402
+
+
+def _node_run(tmp_path, *extra):
+    domain = fresh_domain_id()
+    proc = NodeProcess(MISSION, f'log.directory:={tmp_path}', *extra, domain_id=domain)
+    client = Client(domain)
+    clock = client.subscribe(Clock, '/clock')
+    client.call(Trigger, f'{NODE}/reset', timeout=30.0)
+    assert client.call(Trigger, f'{NODE}/launch').success
+    return proc, client, clock
+
+
+def _t(msg):
+    return msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+
+def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
+    proc, client, clock = _node_run(tmp_path)
+    clock.wait_for(lambda m: _t(m[-1]) > 1.0, timeout=30.0)
+    client.close()
+    assert proc.stop(signal.SIGTERM) == 0
+    (path,) = tmp_path.glob('tethernet_*.mcap')
+    topics = _read_all(path)
+    assert set(topics) == NODE_TOPICS
+    with open(path, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary.statistics.message_count == sum(len(v) for v in topics.values())
+    times = [t for t, _ in topics['/clock']]
+    assert times == sorted(times) and times[-1] > 1.0e9
+    report = json.loads(_cli('log', 'info', str(path), '--json').stdout)
+    assert report['source'] == 'capture_node' and report['result']['state'] in (
+        'deploying', 'contact')
+
+
+def test_sigkill_loses_at_most_the_last_chunk_window_and_recover_fixes_it(tmp_path):
+    proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5')
+    seen = _t(clock.wait_for(lambda m: m[-1] if _t(m[-1]) > 2.0 else None, timeout=30.0))
+    os.kill(proc.proc.pid, signal.SIGKILL)
+    proc.proc.wait(10)
+    client.close()
+    (path,) = tmp_path.glob('tethernet_*.mcap')
+    with open(path, 'rb') as fh, pytest.raises(Exception):
+        make_reader(fh).get_summary()  # no footer: the seeking reader fails
+    kept = Counter()
+    last = 0
+    with open(path, 'rb') as fh:
+        try:
+            for _, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                kept[channel.topic] += 1
+                last = max(last, message.log_time)
+        except Exception:
+            pass  # the open chunk at the end is cut
+    assert set(kept) == NODE_TOPICS
+    assert last / 1e9 >= seen - 0.5 - 0.3  # lost: at most the flush window (+ one tick)
+    fixed = tmp_path / 'fixed.mcap'
+    result = _cli('log', 'recover', str(path), str(fixed))
+    assert result.returncode == 0, result.stderr
+    with open(fixed, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary.statistics.message_count == sum(kept.values())
