@@ -69,7 +69,7 @@ tethernet_capture:
       step_rate_hz: 100.0
       markers_rate_hz: 30.0
       blocks_rate_hz: 100.0
-      metrics_rate_hz: 20.0
+      metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0
     log:

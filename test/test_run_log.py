@@ -130,7 +130,8 @@ def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
     proc, client, clock = _node_run(tmp_path)
     clock.wait_for(lambda m: _t(m[-1]) > 1.0, timeout=30.0)
     client.close()
-    assert proc.stop(signal.SIGTERM) == 0
+    rc = proc.stop(signal.SIGTERM)
+    assert rc == 0, proc.output()
     (path,) = tmp_path.glob('tethernet_*.mcap')
     topics = _read_all(path)
     assert set(topics) == NODE_TOPICS
@@ -170,3 +171,62 @@ def test_sigkill_loses_at_most_the_last_chunk_window_and_recover_fixes_it(tmp_pa
     with open(fixed, 'rb') as fh:
         summary = make_reader(fh).get_summary()
     assert summary.statistics.message_count == sum(kept.values())
+
+
+# -- replay and plots -------------------------------------------------------------------------
+def _rrd_columns(path):
+    from rerun.chunk import RrdReader
+    out = defaultdict(list)
+    for chunk in RrdReader(str(path)).stream().collect().stream():
+        batch = chunk.to_record_batch()
+        out[str(chunk.entity_path)].append(batch)
+    return out
+
+
+def test_replay_writes_a_recording_with_the_logged_values(cli_log, tmp_path):
+    path, _ = cli_log
+    rrd = tmp_path / 'run.rrd'
+    proc = _cli('replay', str(path), '--save', str(rrd))
+    assert proc.returncode == 0, proc.stderr
+    entities = _rrd_columns(rrd)
+    for name in ('/net/tethers', '/net/nodes', '/net/blocks', '/net/blocks/trails',
+                 '/target/body', '/target/wings', '/series/area/area_m2',
+                 '/series/geometry/long_side_m', '/series/tension/towing_max_n'):
+        assert name in entities, sorted(entities)
+    topics = _read_all(path)
+    logged_area = [dict(zip(m.name, m.position))['area_m2']
+                   for _, m in topics['/tethernet_capture/metrics']]
+    replayed = []
+    for batch in entities['/series/area/area_m2']:
+        col = next(c for c in batch.schema.names if c.endswith('scalars'))
+        replayed += [row[0] for row in batch.column(col).to_pylist()]
+    assert replayed == pytest.approx(logged_area)
+    poses = topics['/tethernet_capture/blocks/poses']
+    first = [(p.position.x, p.position.y, p.position.z) for p in poses[0][1].poses]
+    batch = entities['/net/blocks'][0]
+    col = next(c for c in batch.schema.names if c.endswith('positions'))
+    import numpy as np
+    np.testing.assert_allclose(np.array(batch.column(col).to_pylist()[0]), np.array(first),
+                               rtol=1e-6)  # rerun stores float32
+
+
+def test_plot_writes_the_figures(cli_log, tmp_path):
+    path, _ = cli_log
+    proc = _cli('plot', str(path), '--out', str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    for name in ('fig15_deployment.png', 'fig14_snapshots.png'):
+        assert (tmp_path / name).stat().st_size > 20_000
+
+
+def test_mission_runs_end_to_end(tmp_path):
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(fresh_domain_id())}
+    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'mission', '--out',
+                           str(tmp_path), '--json', '--set', 'solver.duration_s=2.5'],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    report = json.loads(proc.stdout)
+    assert report['outcome']['result'] == 'captured'
+    assert report['indices']['max_area_m2'] > 80
+    for f in report['files']:
+        assert os.path.getsize(f) > 0
+    assert any(f.endswith('.rrd') for f in report['files'])

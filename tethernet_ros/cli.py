@@ -43,6 +43,24 @@ def _parser() -> argparse.ArgumentParser:
     rec = log.add_parser('recover', help='rewrite a truncated log into a valid, indexed one')
     rec.add_argument('broken', type=Path)
     rec.add_argument('fixed', type=Path)
+    rep = sub.add_parser('replay', help='convert a run log into a rerun recording')
+    rep.add_argument('path', type=Path)
+    view = rep.add_mutually_exclusive_group()
+    view.add_argument('--save', type=Path, metavar='OUT.rrd', help='write a .rrd file')
+    view.add_argument('--spawn', action='store_true', help='open a local rerun viewer')
+    view.add_argument('--serve', action='store_true',
+                      help='serve it on 127.0.0.1 (gRPC, port --port) for a viewer to connect')
+    rep.add_argument('--port', type=int, default=9876)
+    plot = sub.add_parser('plot', help='Fig. 15 panels and Fig. 14 snapshots of a run log')
+    plot.add_argument('path', type=Path)
+    plot.add_argument('--out', type=Path, required=True)
+    mission = sub.add_parser('mission', help='the capture mission end to end: node, launch, '
+                             'MCAP log, rerun recording, plots')
+    mission.add_argument('--config', type=Path, default=DEFAULT_CONFIG)
+    mission.add_argument('--set', dest='overrides', action='append', default=[],
+                         metavar='KEY=VALUE')
+    mission.add_argument('--out', type=Path, default=Path('out'))
+    mission.add_argument('--json', action='store_true')
     return p
 
 
@@ -139,6 +157,43 @@ def _simulate(args, cfg) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    from .replay import replay
+    save = args.save if args.save or args.spawn or args.serve else args.path.with_suffix('.rrd')
+    replay(args.path, save=save, spawn=args.spawn, serve=args.serve, port=args.port)
+    print(f'wrote {save}' if save else 'sent to the viewer')
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .log_plots import plot_log
+    for path in plot_log(args.path, args.out):
+        print(f'wrote {path}')
+    return 0
+
+
+def cmd_mission(args) -> int:
+    from .mission import run_mission
+    report = run_mission(args.config, args.overrides, args.out)
+    print(json.dumps(report) if args.json else _mission_text(report))
+    return 0
+
+
+def _mission_text(report: dict) -> str:
+    lines = [f"capture outcome: {report['state']}"]
+    out = report.get('outcome') or {}
+    for key in ('first_contact_s', 'wrap_time_s', 'wing_strike', 'spin_before_deg_s',
+                'spin_after_deg_s', 'peak_contact_force_n'):
+        if key in out:
+            lines.append(f'  {key:24s} {_fmt(out[key])}')
+    lines.append('indices:')
+    for key, value in report['indices'].items():
+        lines.append(f'  {key:24s} {_fmt(value)}')
+    lines.append('wrote:')
+    lines += [f'  {p}' for p in report['files']]
+    return '\n'.join(lines)
+
+
 def cmd_log(args) -> int:
     from .log_tools import info, recover
     if args.log_command == 'recover':
@@ -163,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .log_tools import LogError
     try:
-        return {'simulate': cmd_simulate, 'log': cmd_log}[args.command](args)
+        return {'simulate': cmd_simulate, 'log': cmd_log, 'replay': cmd_replay,
+                'plot': cmd_plot, 'mission': cmd_mission}[args.command](args)
     except (ConfigError, ModelError, LogError) as exc:
         print(f'tethernet: error: {exc}', file=sys.stderr)
         return EXIT_USAGE

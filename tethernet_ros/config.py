@@ -125,7 +125,7 @@ class NodeConfig:
     step_rate_hz: float = spec(100.0, 1.0, 1000.0, 'timer rate of the stepping loop')
     markers_rate_hz: float = spec(30.0, 0.1, 200.0, 'rate of ~/net_markers')
     blocks_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of the block state topics')
-    metrics_rate_hz: float = spec(20.0, 0.1, 200.0, 'rate of ~/metrics')
+    metrics_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of ~/metrics')
     diagnostics_rate_hz: float = spec(2.0, 0.1, 50.0, 'rate of /diagnostics')
     tension_scale_n: float = spec(10.0, 0.01, 1e4, 'tension drawn fully red in the markers')
 

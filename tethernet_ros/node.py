@@ -119,6 +119,7 @@ class CaptureNode(Node):
         self.state = IDLE
         self.paused = False
         self.finished = False
+        self.wrap_time_s = None
         self.sim_time_s = 0.0
         self._carry_s = 0.0
         self._last_wall = None
@@ -144,9 +145,27 @@ class CaptureNode(Node):
         log = getattr(self, 'log', None)
         if log is not None and not log.closed:
             log.close({'state': self.state, 'sim_time_s': self.sim_time_s,
-                       'error': self.error, 'metrics': self._metric_values()})
+                       'error': self.error, 'metrics': self._metric_values(),
+                       'outcome': self._outcome()})
             self.get_logger().info(f'closed run log {log.path}: {sum(log.counts.values())} '
                                    'messages')
+
+    def _outcome(self) -> dict | None:
+        """The capture outcome so far, in the keys of `tethernet simulate --json`."""
+        s = self.solver
+        if s.target is None:
+            return None
+        ev = s.events
+        wing = bool(ev[E_FIRST_WING] >= 0)
+        wrapped = self.wrap_time_s is not None
+        return {'first_contact_s': float(ev[E_FIRST_CONTACT]) if ev[E_FIRST_CONTACT] >= 0 else None,
+                'wrapped': wrapped, 'wrap_time_s': self.wrap_time_s, 'wing_strike': wing,
+                'missed': bool(ev[E_LAST_BODY] < 0), 'captured': wrapped and not wing,
+                'result': ('wing strike' if wing else 'captured' if wrapped
+                           else 'missed' if ev[E_LAST_BODY] < 0 else 'contact without wrap'),
+                'spin_before_deg_s': spin_deg_s(s.target, s.target.state0),
+                'spin_after_deg_s': spin_deg_s(s.target, s.tstate),
+                'peak_contact_force_n': float(ev[E_PEAK_FORCE])}
 
     def _emit(self, publisher, msg) -> None:
         publisher.publish(msg)
@@ -218,6 +237,8 @@ class CaptureNode(Node):
 
     # -- stepping -------------------------------------------------------------------------
     def _tick(self) -> None:
+        if not rclpy.ok(context=self.context):
+            return  # shutting down
         with self._lock:
             now = time.perf_counter()
             if self.running:
@@ -267,6 +288,8 @@ class CaptureNode(Node):
             if self.state not in (CAPTURED, WING_STRIKE):
                 self.state = LIVE_STATES[live_state(self.run_cfg, s.model, s.target, s.x,
                                                     s.tstate, s.events, s.time_s)]
+                if self.state == CAPTURED:
+                    self.wrap_time_s = s.time_s
             if s.events[E_FIRST_WING] >= 0:
                 self.state = WING_STRIKE
         if s.time_s >= self.run_cfg.solver.duration_s:
@@ -332,7 +355,7 @@ class CaptureNode(Node):
                  else DiagnosticStatus.WARN if self.overruns and self.running
                  else DiagnosticStatus.OK)
         energy = s.energy()['total_j'] if self.state != DIVERGED else float('nan')
-        values = {'state': self.state, 'paused': self.paused,
+        values = {'state': self.state, 'paused': self.paused, 'finished': self.finished,
                   'sim_time_s': f'{t:.4f}',
                   'real_time_factor_target': self.cfg.node.real_time_factor,
                   'real_time_factor_achieved': f'{self.achieved_rtf():.4f}',
@@ -353,7 +376,11 @@ def main(args: list[str] | None = None) -> int:
         node = CaptureNode()
         executor = MultiThreadedExecutor(num_threads=3)
         executor.add_node(node)
-        executor.spin()
+        try:
+            executor.spin()
+        except Exception:
+            if rclpy.ok():
+                raise  # a real failure; during shutdown, callbacks in flight may raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ModelError, InvalidParameterValueException, ParameterException) as exc:
