@@ -1,6 +1,6 @@
 """The capture node, started from its console entry point, driven over DDS."""
-import math
 import signal
+import tempfile
 import time
 
 import pytest
@@ -30,7 +30,9 @@ def _stamp(msg) -> float:
 class Session:
     def __init__(self, *overrides):
         domain = fresh_domain_id()
-        self.process = NodeProcess(MISSION, *overrides, domain_id=domain)
+        logs = tempfile.mkdtemp(prefix='tethernet_test_logs_')
+        self.process = NodeProcess(MISSION, f'log.directory:={logs}', *overrides,
+                                   domain_id=domain)
         self.client = Client(domain)
         self.client.call(Trigger, f'{NODE}/reset', timeout=30.0)  # waits for the node
 

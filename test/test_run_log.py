@@ -143,6 +143,8 @@ def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
     report = json.loads(_cli('log', 'info', str(path), '--json').stdout)
     assert report['source'] == 'capture_node' and report['result']['state'] in (
         'deploying', 'contact')
+    # every message the node published during the run is in the file
+    assert report['result']['published'] == {t: len(m) for t, m in topics.items()}
 
 
 def test_sigkill_loses_at_most_the_last_chunk_window_and_recover_fixes_it(tmp_path):

@@ -146,7 +146,7 @@ class CaptureNode(Node):
         if log is not None and not log.closed:
             log.close({'state': self.state, 'sim_time_s': self.sim_time_s,
                        'error': self.error, 'metrics': self._metric_values(),
-                       'outcome': self._outcome()})
+                       'outcome': self._outcome(), 'published': dict(log.counts)})
             self.get_logger().info(f'closed run log {log.path}: {sum(log.counts.values())} '
                                    'messages')
 
@@ -168,12 +168,15 @@ class CaptureNode(Node):
                 'peak_contact_force_n': float(ev[E_PEAK_FORCE])}
 
     def _emit(self, publisher, msg) -> None:
-        publisher.publish(msg)
-        if self.log is not None and not self.log.closed:
-            kind = type(msg)
-            type_name = f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
-            self.log.write(publisher.topic_name, type_name, serialize_message(msg),
-                           int(round(self.sim_time_s * 1e9)))
+        """Publish, and log while a run is recorded: serialised once for both."""
+        if self.log is None or self.log.closed:
+            publisher.publish(msg)
+            return
+        data = serialize_message(msg)
+        publisher.publish(data)
+        kind = type(msg)
+        self.log.write(publisher.topic_name, f'{kind.__module__.split(".")[0]}/msg/'
+                       f'{kind.__name__}', data, int(round(self.sim_time_s * 1e9)))
 
     @property
     def running(self) -> bool:

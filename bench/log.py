@@ -1,0 +1,104 @@
+"""Run-log benchmark: prints one JSON object. Run: python bench/log.py
+
+- recording cost: what logging adds to publishing, per wall second, for every message the
+  node publishes at its default rates (markers 30 Hz, blocks 100 Hz, metrics 100 Hz,
+  diagnostics 2 Hz, /clock every 100 Hz tick), as a fraction of the step budget (1 s of wall
+  time per wall second). The node serialises each message once and publishes the bytes, so
+  the added cost is the MCAP write (chunking, zstd compression, indexing); the serialisation
+  itself, which publishing needs anyway, is reported beside it;
+- bytes per simulated second of a logged 4 s mission;
+- the time `tethernet replay` takes to convert that 4 s run to .rrd.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from rclpy.serialization import serialize_message
+
+from tethernet_ros import ros_messages
+from tethernet_ros.config import load_config
+from tethernet_ros.log_export import write_run
+from tethernet_ros.model import build_model
+from tethernet_ros.replay import replay
+from tethernet_ros.run_log import RunLog
+from tethernet_ros.simulation import simulate
+from tethernet_ros.solver import Solver
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSION = ROOT / 'config' / 'default.yaml'
+
+
+def recording_cost(subdivisions: int, tmp: Path) -> dict:
+    cfg = load_config(MISSION, [f'net.subdivisions={subdivisions}'])
+    s = Solver(build_model(cfg, 0), cfg)
+    s.advance(int(1.2 / s.dt_s))  # a deployed net
+    n = cfg.node
+    log = RunLog(tmp / 'cost.mcap', cfg, source='bench')
+    per_second = {'markers': n.markers_rate_hz, 'blocks': n.blocks_rate_hz,
+                  'metrics': n.metrics_rate_hz, 'diagnostics': n.diagnostics_rate_hz,
+                  'clock': n.step_rate_hz}
+    boxes, tstate = s.boxes, s.tstate
+    build = {
+        'markers': lambda t: [('/m', ros_messages.net_markers(s.model, s.x, s.tension, boxes,
+                                                              tstate, t, 10.0))],
+        'blocks': lambda t: [('/b', m) for m in _flatten(
+            ros_messages.block_messages(s.model, s.x, s.v, s.tension, t))],
+        'metrics': lambda t: [('/x', ros_messages.metrics({'area_m2': 1.0}, t))],
+        'diagnostics': lambda t: [('/d', ros_messages.diagnostics(b'\x00', 'ok', {'a': 1}, t))],
+        'clock': lambda t: [('/c', ros_messages.clock(t))],
+    }
+    cost, serialise = {}, {}
+    for name, rate in per_second.items():
+        writes, sers = [], []
+        for rep in range(50):
+            msgs = build[name](rep * 0.01)
+            t0 = time.perf_counter()
+            blobs = [(topic, type(msg), serialize_message(msg)) for topic, msg in msgs]
+            t1 = time.perf_counter()
+            for topic, kind, data in blobs:
+                log.write(topic + kind.__name__, f'{kind.__module__.split(".")[0]}/msg/'
+                          f'{kind.__name__}', data, rep)
+            writes.append(time.perf_counter() - t1)
+            sers.append(t1 - t0)
+        cost[name] = statistics.median(writes) * rate  # s of CPU per wall second
+        serialise[name] = statistics.median(sers) * rate
+    t0 = time.perf_counter()
+    log.close()
+    total = sum(cost.values())
+    return {'subdivisions': subdivisions, 'recording_s_per_wall_s': total,
+            'fraction_of_step_budget': total, 'by_stream_s_per_wall_s': cost,
+            'serialisation_s_per_wall_s': sum(serialise.values()),
+            'close_s': time.perf_counter() - t0}
+
+
+def _flatten(triple):
+    poses, odoms, state = triple
+    return [poses, *odoms, state]
+
+
+def replay_row(tmp: Path) -> dict:
+    result = simulate(load_config(MISSION))
+    log = write_run(result, tmp / 'mission.mcap')
+    t0 = time.perf_counter()
+    replay(log.path, save=tmp / 'mission.rrd')
+    wall = time.perf_counter() - t0
+    return {'sim_s': float(result.time_s[-1]), 'messages': sum(log.counts.values()),
+            'mcap_bytes': log.path.stat().st_size,
+            'bytes_per_sim_s': log.path.stat().st_size / float(result.time_s[-1]),
+            'replay_wall_s': wall, 'rrd_bytes': (tmp / 'mission.rrd').stat().st_size}
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        rows = [recording_cost(n, tmp) for n in (1, 2)]
+        print(json.dumps({'benchmark': 'log', 'recording': rows, 'replay': replay_row(tmp)},
+                         indent=2))
+
+
+if __name__ == '__main__':
+    main()
