@@ -23,6 +23,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- mcap, mcap-ros2-support, zstandard, pymcap-cli, rerun-sdk: pip (setup.py), no rosdep keys -->
 
   <test_depend>python3-pytest</test_depend>
 

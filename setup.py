@@ -23,6 +23,11 @@ setup(
         'PyYAML>=6',
         'matplotlib>=3.8',
         'tqdm>=4.66',
+        'mcap>=1.2',
+        'mcap-ros2-support>=0.5',
+        'zstandard>=0.22',
+        'pymcap-cli>=0.30',
+        'rerun-sdk>=0.39,<0.42',
     ],
     extras_require={
         'ros': [
