@@ -10,14 +10,12 @@ from tqdm import tqdm
 
 from . import __version__
 from .config import load_config
-from .errors import ConfigError, DivergenceError, ModelError
+from .errors import ConfigError, DivergenceError, ModelError, TethernetError
 from .reference import PAPER_BASELINE
 from .simulation import ensemble_seeds, ensemble_summary, simulate
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
-
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -56,7 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument('--out', type=Path, required=True)
     mission = sub.add_parser('mission', help='the capture mission end to end: node, launch, '
                              'MCAP log, rerun recording, plots')
-    mission.add_argument('--config', type=Path, default=DEFAULT_CONFIG)
+    mission.add_argument('--config', type=Path,
+                         help='ROS 2 params file (default: the built-in mission defaults)')
     mission.add_argument('--set', dest='overrides', action='append', default=[],
                          metavar='KEY=VALUE')
     mission.add_argument('--out', type=Path, default=Path('out'))
@@ -226,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     except DivergenceError as exc:
         print(f'tethernet: run diverged: {exc}', file=sys.stderr)
         return EXIT_DIVERGED
+    except TethernetError as exc:
+        print(f'tethernet: error: {exc}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

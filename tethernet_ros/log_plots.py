@@ -8,14 +8,14 @@ import numpy as np
 
 from .log_data import load
 from .log_tools import read_metadata
-from .outcome import _rotations
+from .outcome import rotations
 from .plots import Curve, Snapshot, box_edges, outcome_title, panels, snapshot_times, snapshots
 from .run_log import METADATA_RESULT
 
 
 def _rotation(xyzw) -> np.ndarray:
     x, y, z, w = xyzw
-    return _rotations(np.array([[w, x, y, z]]))[0]
+    return rotations(np.array([[w, x, y, z]]))[0]
 
 
 def plot_log(path: Path, out: Path) -> list[Path]:

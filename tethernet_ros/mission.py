@@ -58,8 +58,10 @@ def _wait_for_end(domain_id: int, timeout_s: float) -> str:
         future = client.call_async(Trigger.Request())
         answered = threading.Event()
         future.add_done_callback(lambda _: answered.set())
-        if not answered.wait(30.0) or not future.result().success:
-            raise MissionError(f'launch refused: {future.result().message if answered.is_set() else "no answer"}')
+        if not answered.wait(START_TIMEOUT_S):
+            raise MissionError('capture_node did not answer ~/launch')
+        if not future.result().success:
+            raise MissionError(f'launch refused: {future.result().message}')
         if not done.wait(timeout_s):
             raise MissionError(f'the run did not end within {timeout_s:.0f} s')
         return state.get('state', '?')

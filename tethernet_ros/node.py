@@ -82,6 +82,7 @@ def interface_markdown() -> str:
 class CaptureNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
+        kernels.warm_up()  # before any service exists: a first start may compile for a while
         declare_all(self, Config())
         self.cfg = current_config(self)  # raises ConfigError on a bad params file
         self._lock = threading.Lock()
@@ -103,7 +104,6 @@ class CaptureNode(Node):
         self.create_service(SetBool, '~/pause', self._on_pause,
                             callback_group=self._service_group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        kernels.warm_up()
         self._build(self.cfg)
         self._timer = self.create_timer(1.0 / self.cfg.node.step_rate_hz, self._tick,
                                         callback_group=self._steps_group)

@@ -23,7 +23,8 @@ from .target import (E_FIRST_CONTACT, E_FIRST_WING, E_LAST_BODY, E_LONGEST_STREA
                      STREAK_GAP_S, T_IX, T_IY, T_IZ, TargetModel)
 
 
-def _rotations(quats: np.ndarray) -> np.ndarray:
+def rotations(quats: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotation matrices of (T, 4) quaternions (w, x, y, z)."""
     w, x, y, z = quats.T
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
@@ -37,13 +38,13 @@ def body_far_face(target: TargetModel, states: np.ndarray, axis: np.ndarray) -> 
     half = target.boxes[0, 3:6]
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     corners = signs * half                                     # (8, 3) body frame
-    rot = _rotations(states[:, 6:10])                          # (T, 3, 3)
+    rot = rotations(states[:, 6:10])                          # (T, 3, 3)
     world = np.einsum('tij,kj->tki', rot, corners)             # (T, 8, 3) about the centre
     return states[:, 0:3] @ axis + (world @ axis).max(axis=1)
 
 
 def spin_deg_s(target: TargetModel, state: np.ndarray) -> float:
-    rot = _rotations(state[None, 6:10])[0]
+    rot = rotations(state[None, 6:10])[0]
     inertia = np.array([target.params[T_IX], target.params[T_IY], target.params[T_IZ]])
     omega = rot @ ((rot.T @ state[10:13]) / inertia)
     return math.degrees(float(np.linalg.norm(omega)))

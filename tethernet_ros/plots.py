@@ -14,7 +14,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 
 from .config import Config  # noqa: E402
 from .metrics import AREA_LIMIT_M2_FRACTION  # noqa: E402
-from .outcome import _rotations  # noqa: E402
+from .outcome import rotations  # noqa: E402
 from .reference import PAPER_BASELINE  # noqa: E402
 from .simulation import RunResult  # noqa: E402
 from .target import EDGES  # noqa: E402
@@ -138,7 +138,7 @@ def capture_snapshots(result: RunResult, path: Path) -> Path:
         edges = []
         if result.target_states is not None:
             state = result.target_states[k]
-            rot = _rotations(state[None, 6:10])[0]
+            rot = rotations(state[None, 6:10])[0]
             for box in result.target_boxes:
                 edges += box_edges(state[0:3] + rot @ box[0:3], box[3:6], rot)
         frames.append(Snapshot(float(result.time_s[k]), np.stack([x[m.elem_i], x[m.elem_j]], 1),

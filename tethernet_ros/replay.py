@@ -105,7 +105,10 @@ def replay(path: Path, *, save: Path | None = None, spawn: bool = False,
         save.parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(save), default_blueprint=blueprint())
     elif serve:
-        _start_server(port)
+        pid = _start_server(port)
+        print(f'serving on rerun+http://127.0.0.1:{port}/proxy (server pid {pid}; '
+              f'`rerun --connect rerun+http://127.0.0.1:{port}/proxy` to view, kill {pid} '
+              'to stop)')
         rec.connect_grpc(f'rerun+http://127.0.0.1:{port}/proxy', default_blueprint=blueprint())
     elif spawn:
         rec.spawn(default_blueprint=blueprint())
@@ -115,8 +118,10 @@ def replay(path: Path, *, save: Path | None = None, spawn: bool = False,
     return save
 
 
-def _start_server(port: int) -> None:
-    """A rerun gRPC server bound to 127.0.0.1 (the SDK's own serve binds every interface)."""
+def _start_server(port: int) -> int:
+    """A rerun gRPC server bound to 127.0.0.1 (the SDK's own serve binds every interface);
+    it keeps running after the replay for a viewer to connect. Returns its pid."""
     exe = shutil.which('rerun', path=str(Path(sys.executable).parent)) or shutil.which('rerun')
-    subprocess.Popen([exe, '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
-                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen([exe, '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True).pid

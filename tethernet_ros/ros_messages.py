@@ -12,6 +12,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .model import NetModel
+from .outcome import rotations
 from .target import WING
 
 FRAME = 'launcher'
@@ -69,7 +70,7 @@ def net_markers(model: NetModel, x: np.ndarray, tension: np.ndarray, boxes: np.n
     markers = [lines, nodes, blocks]
     if boxes is not None and tstate is not None:
         q = tstate[6:10]
-        rot = _rotation(q)
+        rot = rotations(q[None])[0]
         for k, box in enumerate(boxes):
             centre = tstate[0:3] + rot @ box[0:3]
             wing = box[6] == WING
@@ -84,13 +85,6 @@ def net_markers(model: NetModel, x: np.ndarray, tension: np.ndarray, boxes: np.n
                 color=(ColorRGBA(r=0.2, g=0.3, b=0.8, a=0.8) if wing
                        else ColorRGBA(r=0.75, g=0.75, b=0.7, a=0.9))))
     return MarkerArray(markers=markers)
-
-
-def _rotation(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def block_messages(model: NetModel, x: np.ndarray, v: np.ndarray, tension: np.ndarray,
