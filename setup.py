@@ -35,7 +35,7 @@ setup(
             'ros-jazzy-common-interfaces',
             'ros-jazzy-rmw-fastrtps-cpp',
         ],
-        'test': ['pytest>=8'],
+        'test': ['pytest>=8', 'scipy>=1.11'],
     },
     zip_safe=False,
     maintainer='tethernet_ros developers',

@@ -25,6 +25,20 @@ tethernet_capture:
       stowed_jitter_m: 0.005
       cabin_depth_m: 0.4
       unfold_resistance_n: 0.25
+    launcher:
+      bore_diameter_m: 0.02
+      barrel_travel_m: 0.25
+      chamber_length_m: 0.05
+      propellant_force_j_kg: 9.5e+5
+      heat_ratio: 1.25
+      secondary_work: 1.05
+      shape_chi: 1.0
+      shape_lambda: 0.0
+      shape_mu: 0.0
+      burn_rate_per_s_pa: 2.0e-4
+      pressure_exponent: 1.0
+      shot_start_pressure_pa: 2.0e+5
+      ignition_z: 0.01
     solver:
       dt_s: 0.0
       cfl_fraction: 0.9

@@ -52,6 +52,11 @@ def _parser() -> argparse.ArgumentParser:
     plot = sub.add_parser('plot', help='Fig. 15 panels and Fig. 14 snapshots of a run log')
     plot.add_argument('path', type=Path)
     plot.add_argument('--out', type=Path, required=True)
+    bal = sub.add_parser('ballistics', help='launcher interior ballistics and recoil (eq. 20, 22)')
+    bal.add_argument('--config', type=Path, help='ROS 2 params file (default: built-in)')
+    bal.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE')
+    bal.add_argument('--json', action='store_true')
+    bal.add_argument('--out', type=Path, help='write the pressure curve PNG here')
     mission = sub.add_parser('mission', help='the capture mission end to end: node, launch, '
                              'MCAP log, rerun recording, plots')
     mission.add_argument('--config', type=Path,
@@ -171,6 +176,21 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_ballistics(args) -> int:
+    from .ballistics import summary
+    cfg = load_config(args.config, args.overrides)
+    result, shot = summary(cfg)
+    if args.out is not None:
+        from .plots import pressure_curve
+        result['figure'] = str(pressure_curve(shot, cfg, args.out / 'pressure_curve.png'))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f'{key:30s} {_fmt(value)}')
+    return 0
+
+
 def cmd_mission(args) -> int:
     from .mission import run_mission
     report = run_mission(args.config, args.overrides, args.out)
@@ -218,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     from .log_tools import LogError
     try:
         return {'simulate': cmd_simulate, 'log': cmd_log, 'replay': cmd_replay,
-                'plot': cmd_plot, 'mission': cmd_mission}[args.command](args)
+                'plot': cmd_plot, 'mission': cmd_mission,
+                'ballistics': cmd_ballistics}[args.command](args)
     except (ConfigError, ModelError, LogError) as exc:
         print(f'tethernet: error: {exc}', file=sys.stderr)
         return EXIT_USAGE

@@ -63,6 +63,26 @@ class LaunchConfig:
 
 
 @dataclass(frozen=True)
+class LauncherConfig:
+    """Interior ballistics of the ten-barrel launcher (eq. 20); defaults sized so that ten
+    170 g blocks leave at 30 m/s with a peak chamber pressure near 2.9 MPa."""
+    bore_diameter_m: float = spec(0.02, 0.002, 0.5, 'bore of each of the ten barrels')
+    barrel_travel_m: float = spec(0.25, 0.01, 10.0, 'travel of the blocks in the barrels')
+    chamber_length_m: float = spec(0.05, 0.001, 10.0, 'free chamber volume / total bore area '
+                                   '(l_psi)')
+    propellant_force_j_kg: float = spec(9.5e5, 1e4, 5e6, 'propellant force f')
+    heat_ratio: float = spec(1.25, 1.05, 1.67, 'specific heat ratio k of the gas')
+    secondary_work: float = spec(1.05, 1.0, 2.0, 'secondary-work coefficient phi')
+    shape_chi: float = spec(1.0, 0.1, 3.0, 'grain shape number chi')
+    shape_lambda: float = spec(0.0, -1.0, 1.0, 'grain shape number lambda')
+    shape_mu: float = spec(0.0, -1.0, 1.0, 'grain shape number mu')
+    burn_rate_per_s_pa: float = spec(2e-4, 1e-9, 1.0, 'u1 / e1: dZ/dt = (u1/e1) p^n')
+    pressure_exponent: float = spec(1.0, 0.1, 1.5, 'burn-rate pressure exponent n')
+    shot_start_pressure_pa: float = spec(2e5, 0.0, 1e8, 'pressure at which the blocks start')
+    ignition_z: float = spec(0.01, 1e-6, 0.5, 'relative thickness burnt by the igniter')
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     dt_s: float = spec(0.0, 0.0, 0.1, 'time step; 0 = cfl_fraction x the computed stable step')
     cfl_fraction: float = spec(0.9, 0.01, 1.0, 'fraction of the stable step used when dt_s is 0')
@@ -150,6 +170,7 @@ class RunConfig:
 class Config:
     net: NetConfig = field(default_factory=NetConfig)
     launch: LaunchConfig = field(default_factory=LaunchConfig)
+    launcher: LauncherConfig = field(default_factory=LauncherConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
     target: TargetConfig = field(default_factory=TargetConfig)

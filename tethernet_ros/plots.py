@@ -123,6 +123,22 @@ def snapshot_times(time_s: np.ndarray, area: np.ndarray, out: dict | None) -> li
     return [max(first - 0.4, 0.0), first, wrap, end]
 
 
+def pressure_curve(shot, cfg: Config, path: Path) -> Path:
+    """Chamber pressure and block speed against time in the bore (the paper's Fig. 18/20)."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(shot.time_s * 1e3, shot.pressure_pa / 1e6, color='tab:red', label='pressure')
+    ax.set_xlabel('time after ignition (ms)')
+    ax.set_ylabel('chamber pressure (MPa)', color='tab:red')
+    ax.grid(alpha=0.3)
+    twin = ax.twinx()
+    twin.plot(shot.time_s * 1e3, shot.speed_mps, color='tab:blue', label='block speed')
+    twin.set_ylabel('block speed (m/s)', color='tab:blue')
+    ax.set_title(f'Launcher: {cfg.launch.block_mass_kg * 1e3:.0f} g blocks, '
+                 f'{shot.propellant_mass_kg * 1e3:.3g} g propellant, peak '
+                 f'{shot.peak_pressure_pa / 1e6:.2f} MPa, muzzle {shot.muzzle_speed_mps:.1f} m/s')
+    return _save(fig, path, 110)
+
+
 # -- from a finished run --------------------------------------------------------------------
 def deployment_panels(results: Sequence[RunResult], path: Path) -> Path:
     return panels([Curve(f'seed {r.seed}', r.time_s, r.series) for r in results],
