@@ -28,6 +28,7 @@ setup(
         'zstandard>=0.22',
         'pymcap-cli>=0.30',
         'rerun-sdk>=0.39,<0.42',
+        'dask[distributed]>=2024.1',
     ],
     extras_require={
         'ros': [

@@ -57,6 +57,25 @@ def _parser() -> argparse.ArgumentParser:
     bal.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE')
     bal.add_argument('--json', action='store_true')
     bal.add_argument('--out', type=Path, help='write the pressure curve PNG here')
+    sw = sub.add_parser('sweep', help='a grid over config keys (the paper\'s Tables 4 and 5)')
+    sw.add_argument('--config', type=Path)
+    sw.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE')
+    sw.add_argument('--vary', action='append', required=True, metavar='KEY=V1,V2,...')
+    sw.add_argument('--ensemble', type=int, default=4)
+    sw.add_argument('--seed', type=int, default=0)
+    sw.add_argument('--out', type=Path, default=Path('sweep'))
+    sw.add_argument('--json', action='store_true')
+    cam = sub.add_parser('campaign', help='a Monte Carlo capture campaign on Dask')
+    cam.add_argument('--config', type=Path, required=True,
+                     help='params file with a tethernet_campaign section (dispersions)')
+    cam.add_argument('--runs', type=int)
+    cam.add_argument('--seed', type=int)
+    cam.add_argument('--out', type=Path, default=Path('campaign'))
+    cam.add_argument('--workers', type=int, help='local workers (default: one per core)')
+    cam.add_argument('--scheduler', metavar='tcp://HOST:PORT', help='use a running Dask cluster')
+    cam.add_argument('--json', action='store_true')
+    rep_ = sub.add_parser('report', help='Markdown and HTML report of a campaign/sweep dir')
+    rep_.add_argument('directory', type=Path)
     mission = sub.add_parser('mission', help='the capture mission end to end: node, launch, '
                              'MCAP log, rerun recording, plots')
     mission.add_argument('--config', type=Path,
@@ -191,6 +210,50 @@ def cmd_ballistics(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import parse_vary, run_sweep
+    cfg = load_config(args.config, args.overrides)
+    axes = parse_vary(args.vary)
+    total = 1
+    for _, values in axes:
+        total *= len(values)
+    with tqdm(total=total, delay=1.0, file=sys.stderr, desc='sweep', unit='point') as bar:
+        rows = run_sweep(cfg, axes, ensemble=args.ensemble, seed=args.seed, out=args.out,
+                         progress=bar.update)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print((args.out / 'sweep.md').read_text())
+        print(f'wrote {args.out}/: sweep.md, sweep.csv, sweep.json, sweep_curves.png')
+    return 0
+
+
+def cmd_campaign(args) -> int:
+    from .campaign import parse_spec, run_campaign
+    spec = parse_spec(args.config, runs=args.runs, seed=args.seed)
+    with tqdm(total=spec.runs, file=sys.stderr, desc='campaign', unit='run') as bar:
+        def progress(done, total):
+            bar.n = done
+            bar.refresh()
+        report = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                              progress=progress)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        lo, hi = report['capture_probability_95ci']
+        print(f"{report['runs']} runs: capture probability {report['capture_probability']:.3f} "
+              f"(95 % CI {lo:.3f} to {hi:.3f}); outcomes {report['outcomes']}")
+        print(f'wrote {args.out}/: results.jsonl, campaign.json')
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+    for path in write_report(args.directory):
+        print(f'wrote {path}')
+    return 0
+
+
 def cmd_mission(args) -> int:
     from .mission import run_mission
     report = run_mission(args.config, args.overrides, args.out)
@@ -239,7 +302,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {'simulate': cmd_simulate, 'log': cmd_log, 'replay': cmd_replay,
                 'plot': cmd_plot, 'mission': cmd_mission,
-                'ballistics': cmd_ballistics}[args.command](args)
+                'ballistics': cmd_ballistics, 'sweep': cmd_sweep, 'campaign': cmd_campaign,
+                'report': cmd_report}[args.command](args)
     except (ConfigError, ModelError, LogError) as exc:
         print(f'tethernet: error: {exc}', file=sys.stderr)
         return EXIT_USAGE

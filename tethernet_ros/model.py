@@ -38,6 +38,7 @@ class NetModel:
     mass_per_element: np.ndarray  # (e,) kg, the tether mass of each element
     elem_type: np.ndarray   # (e,) int8: MAIN, SIDE, TOWING
     block_nodes: np.ndarray  # (10,) int64, blocks 1..10 in the paper's numbering
+    block_mass: np.ndarray   # (10,) kg
     block_azimuth_rad: np.ndarray  # (10,)
     grid_shape: tuple[int, int]    # (nu, nv)
     centre_node: int
@@ -91,8 +92,15 @@ class _Builder:
         self.elems.append((prev, b, kind))
 
 
-def build_model(cfg: Config, seed: int) -> NetModel:
+def build_model(cfg: Config, seed: int, *, block_mass_kg: np.ndarray | None = None,
+                block_speed_mps: np.ndarray | None = None) -> NetModel:
+    """The model of `cfg`, its stowed state perturbed with `seed`. Per-block masses and muzzle
+    speeds (blocks 1..10) override launch.block_mass_kg and launch.speed_mps (campaigns)."""
     net, launch = cfg.net, cfg.launch
+    masses = np.full(N_BLOCKS, launch.block_mass_kg) if block_mass_kg is None else np.asarray(
+        block_mass_kg, float)
+    speeds = np.full(N_BLOCKS, launch.speed_mps) if block_speed_mps is None else np.asarray(
+        block_speed_mps, float)
     nu = round(net.length_m / net.mesh_m) + 1
     nv = round(net.width_m / net.mesh_m) + 1
     half_l, half_w = net.length_m / 2, net.width_m / 2
@@ -135,7 +143,7 @@ def build_model(cfg: Config, seed: int) -> NetModel:
     mass = np.zeros(n)
     np.add.at(mass, ei, elem_mass / 2)
     np.add.at(mass, ej, elem_mass / 2)
-    mass[block_nodes] += launch.block_mass_kg
+    mass[block_nodes] += masses
 
     reduced = mass[ei] * mass[ej] / (mass[ei] + mass[ej])
     damping = 2.0 * cfg.solver.damping_ratio * np.sqrt(stiffness * reduced)
@@ -151,8 +159,8 @@ def build_model(cfg: Config, seed: int) -> NetModel:
 
     v0 = np.zeros((n, 3))
     ang = math.radians(launch.angle_deg)
-    for blk, az in zip(block_nodes, azimuths):
-        v0[blk] = launch.speed_mps * np.array(
+    for blk, az, speed in zip(block_nodes, azimuths, speeds):
+        v0[blk] = speed * np.array(
             [math.cos(ang), math.sin(ang) * math.cos(az), math.sin(ang) * math.sin(az)])
 
     elev = math.radians(cfg.environment.elevation_deg)
@@ -165,7 +173,8 @@ def build_model(cfg: Config, seed: int) -> NetModel:
     return NetModel(
         x0=np.ascontiguousarray(x0), v0=v0, x_ref=x_ref, mass=mass, inv_mass=1.0 / mass,
         elem_i=ei, elem_j=ej, rest_length=l0,
-        stiffness=stiffness, damping=damping, reduced_mass=reduced, mass_per_element=elem_mass, elem_type=kind, block_nodes=block_nodes,
+        stiffness=stiffness, damping=damping, reduced_mass=reduced, mass_per_element=elem_mass,
+        elem_type=kind, block_nodes=block_nodes, block_mass=masses,
         block_azimuth_rad=azimuths, grid_shape=(nu, nv), centre_node=grid(nu // 2, nv // 2),
         index_nodes={'A': grid(0, nv // 2), 'B': grid(nu - 1, nv // 2),
                      'C': grid(nu // 2, 0), 'D': grid(nu // 2, nv - 1)},

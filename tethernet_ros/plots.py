@@ -139,6 +139,52 @@ def pressure_curve(shot, cfg: Config, path: Path) -> Path:
     return _save(fig, path, 110)
 
 
+def sweep_curves(curves, cfg: Config, path: Path) -> Path:
+    """The paper's Figs. 17/19: area and launch distance of each sweep point (first seed)."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for label, res in curves:
+        axes[0].plot(res.time_s, res.series['area_m2'], label=label)
+        axes[1].plot(res.time_s, res.series['launch_distance_m'], label=label)
+    nominal = cfg.net.length_m * cfg.net.width_m
+    axes[0].axhline(AREA_LIMIT_M2_FRACTION * nominal, color='r', ls=':', lw=0.8)
+    axes[0].set_ylabel('deployment area (m$^2$)')
+    axes[1].set_ylabel('launch distance (m)')
+    for ax in axes:
+        ax.set_xlabel('time after launch (s)')
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    return _save(fig, path, 110)
+
+
+def campaign_figure(report: dict, rows: list[dict], path: Path) -> Path:
+    """Outcome breakdown and the distribution of the largest area over a campaign."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    names = list(report['outcomes'])
+    axes[0].bar(names, [report['outcomes'][n] for n in names], color='tab:blue')
+    lo, hi = report['capture_probability_95ci']
+    axes[0].set_title(f"capture probability {report['capture_probability']:.2f} "
+                      f'(95 % CI {lo:.2f}-{hi:.2f}), {report["runs"]} runs')
+    axes[1].hist([r['indices']['max_area_m2'] for r in rows], bins=20, color='tab:green')
+    axes[1].set_xlabel('max deployment area (m$^2$)')
+    axes[1].set_ylabel('runs')
+    return _save(fig, path, 110)
+
+
+def trade_off(rows: list[dict], key: str, path: Path) -> Path:
+    """Deployment quality against recoil and chamber pressure along a sweep."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot([r['recoil_impulse_total_ns'] for r in rows], [r['max_area_m2'] for r in rows],
+            'o-', label='max area vs recoil')
+    for r in rows:
+        ax.annotate(f"{r[key]:g}, {r['peak_pressure_mpa']:.2f} MPa",
+                    (r['recoil_impulse_total_ns'], r['max_area_m2']), fontsize=7)
+    ax.set_xlabel('recoil impulse, all ten blocks (N s)')
+    ax.set_ylabel('max deployment area (m$^2$)')
+    ax.grid(alpha=0.3)
+    ax.set_title(f'Trade-off along {key} (labels: value, peak chamber pressure)')
+    return _save(fig, path, 110)
+
+
 # -- from a finished run --------------------------------------------------------------------
 def deployment_panels(results: Sequence[RunResult], path: Path) -> Path:
     return panels([Curve(f'seed {r.seed}', r.time_s, r.series) for r in results],

@@ -57,10 +57,11 @@ class RunResult:
 
 
 def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None = None,
-             ) -> RunResult:
-    """Run one deployment from the stowed state for solver.duration_s."""
+             block_mass_kg=None, block_speed_mps=None) -> RunResult:
+    """Run one deployment from the stowed state for solver.duration_s (optionally with
+    per-block masses and muzzle speeds)."""
     seed = cfg.run.seed if seed is None else seed
-    model = build_model(cfg, seed)
+    model = build_model(cfg, seed, block_mass_kg=block_mass_kg, block_speed_mps=block_speed_mps)
     solver = Solver(model, cfg)
     stride = steps_per_interval(solver.dt_s, cfg.solver.record_interval_s)
     n_frames = int(round(cfg.solver.duration_s / (stride * solver.dt_s))) + 1

@@ -30,8 +30,7 @@ class Solver:
     def __init__(self, model: NetModel, cfg: Config, *, dt_s: float | None = None,
                  allow_unstable: bool = False):
         self.model = model
-        self.stable: StableStep = stable_step(model, cfg.launch.block_mass_kg,
-                                              cfg.solver.damping_ratio,
+        self.stable: StableStep = stable_step(model, cfg.solver.damping_ratio,
                                               element_wave_speed(cfg, model))
         requested = cfg.solver.dt_s if dt_s is None else dt_s
         if requested > self.stable.dt_s and not allow_unstable:

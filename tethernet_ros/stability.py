@@ -17,8 +17,7 @@ class StableStep:
     limiting_element: int
 
 
-def stable_step(model: NetModel, block_mass_kg: float, damping_ratio: float,
-                wave_speed: np.ndarray) -> StableStep:
+def stable_step(model: NetModel, damping_ratio: float, wave_speed: np.ndarray) -> StableStep:
     """dt = 2 / omega_max (sqrt(1 + zeta^2) - zeta), omega_max from the element bound.
 
     Split the lumped mass matrix into element shares M = sum M_e (each element keeps half
@@ -31,8 +30,8 @@ def stable_step(model: NetModel, block_mass_kg: float, damping_ratio: float,
     half = 0.5 * model.mass_per_element
     m_i, m_j = half.copy(), half.copy()
     towing = model.elem_type == TOWING
-    at_block = np.isin(model.elem_j, model.block_nodes) & towing
-    m_j[at_block] += block_mass_kg
+    for blk, block_mass in zip(model.block_nodes, model.block_mass):
+        m_j[(model.elem_j == blk) & towing] += block_mass
     omega_sq = model.stiffness * (1.0 / m_i + 1.0 / m_j)
     e = int(np.argmax(omega_sq))
     omega = math.sqrt(omega_sq[e])

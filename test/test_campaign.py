@@ -1,0 +1,107 @@
+"""Sweeps and Monte Carlo campaigns: tables equal single runs, worker-count independence,
+resumption, clear errors, the report."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tethernet_ros.campaign import completed, draw, parse_spec, run_campaign
+from tethernet_ros.config import ConfigError, load_config
+from tethernet_ros.simulation import ensemble_seeds, simulate
+from tethernet_ros.sweep import parse_vary, run_sweep
+
+from conftest import CONFIG_DIR
+
+CAMPAIGN = CONFIG_DIR / 'campaign.yaml'
+
+
+def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path):
+    cfg = load_config(paper_config_path)
+    rows = run_sweep(cfg, parse_vary(['launch.speed_mps=25,35']), ensemble=2, seed=3,
+                     out=tmp_path)
+    assert [r['launch.speed_mps'] for r in rows] == [25.0, 35.0]
+    for row in rows:
+        point = cfg.replace(**{'launch.speed_mps': row['launch.speed_mps']})
+        areas = [simulate(point, seed=s).summary()['max_area_m2'] for s in ensemble_seeds(3, 2)]
+        assert row['max_area_m2'] == pytest.approx(sum(areas) / 2, rel=1e-12)
+    assert rows[0]['peak_pressure_mpa'] < rows[1]['peak_pressure_mpa']
+    table = (tmp_path / 'sweep.md').read_text().splitlines()
+    assert len(table) == 2 + len(rows)
+    assert (tmp_path / 'sweep.csv').read_text().count('\n') == 1 + len(rows)
+    assert (tmp_path / 'sweep_curves.png').stat().st_size > 10_000
+
+
+def test_runs_are_drawn_from_their_own_seed():
+    spec = parse_spec(CAMPAIGN, runs=5, seed=7)
+    assert draw(spec, 3) == draw(spec, 3)
+    assert draw(spec, 3) != draw(spec, 4)
+    params = draw(spec, 2)
+    assert len(params['blocks']['launch.block_mass_kg']) == 10
+    assert all(0.15 <= m <= 0.19 for m in params['blocks']['launch.block_mass_kg'])
+    assert 10.0 <= params['overrides']['target.spin_rate_deg_s'] <= 20.0
+
+
+@pytest.fixture(scope='module')
+def short_spec():
+    return parse_spec(CAMPAIGN, runs=20, seed=11)
+
+
+def test_campaign_same_results_on_one_and_two_workers(short_spec, tmp_path):
+    one = run_campaign(short_spec, tmp_path / 'one', workers=1)
+    two = run_campaign(short_spec, tmp_path / 'two', workers=2)
+    assert one == two and one['runs'] == 20
+    rows_one = completed(tmp_path / 'one' / 'results.jsonl')
+    rows_two = completed(tmp_path / 'two' / 'results.jsonl')
+    assert rows_one == rows_two
+    lo, hi = one['capture_probability_95ci']
+    assert lo <= one['capture_probability'] <= hi
+    assert sum(one['outcomes'].values()) == 20
+
+
+def test_interrupted_campaign_resumes_without_repeating_or_losing(tmp_path):
+    spec = parse_spec(CAMPAIGN, runs=6, seed=5)
+    full = run_campaign(spec, tmp_path / 'full', workers=2)
+    part = tmp_path / 'part'
+    part.mkdir()
+    lines = (tmp_path / 'full' / 'results.jsonl').read_text().splitlines()
+    # as if killed: three finished rows and a half-written one
+    (part / 'results.jsonl').write_text('\n'.join(lines[:3]) + '\n' + lines[3][:40])
+    resumed = run_campaign(spec, part, workers=2)
+    assert resumed == full
+    indices = [json.loads(l)['index'] for l in (part / 'results.jsonl').read_text().splitlines()
+               if l.startswith('{') and l.endswith('}')]
+    assert sorted(indices) == list(range(6))
+
+
+@pytest.mark.parametrize('body, fragment', [
+    ('launch.speed_mps: {distribution: gauss, sd: 1}', 'must be normal or uniform'),
+    ('launch.speed_mps: {distribution: normal}', 'needs sd > 0'),
+    ('launch.speed_mps: {distribution: uniform, min: 5}', 'finite min < max'),
+    ('launch.speed: {distribution: normal, sd: 1}', 'not a numeric config key'),
+    ('launch.speed_mps: {distribution: normal, sd: 1, max: 900}', 'allowed [0, 500]'),
+    ('launch.angle_deg: {distribution: normal, sd: 1, per_block: true}', 'only for'),
+])
+def test_bad_dispersion_spec_is_a_clear_error(tmp_path, body, fragment):
+    path = tmp_path / 'bad.yaml'
+    nominal = (CONFIG_DIR / 'default.yaml').read_text()
+    path.write_text(nominal + f'\ntethernet_campaign:\n  dispersions:\n    {body}\n')
+    with pytest.raises(ConfigError) as err:
+        parse_spec(path)
+    assert fragment in str(err.value)
+    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'campaign', '--config',
+                           str(path), '--runs', '2'], capture_output=True, text=True)
+    assert proc.returncode == 2 and fragment in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path):
+    run_campaign(parse_spec(CAMPAIGN, runs=3, seed=2), tmp_path, workers=1)
+    run_sweep(load_config(paper_config_path), parse_vary(['launch.block_mass_kg=0.15,0.19']),
+              ensemble=1, seed=0, out=tmp_path)
+    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'report', str(tmp_path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / 'report.md').read_text()
+    assert 'capture probability' in md and 'Parameter sweep' in md and 'trade_off.png' in md
+    assert '<table' in (tmp_path / 'report.html').read_text()
+    assert (tmp_path / 'trade_off.png').stat().st_size > 10_000
