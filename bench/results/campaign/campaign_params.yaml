@@ -1,0 +1,89 @@
+tethernet_capture:
+  ros__parameters:
+    net:
+      length_m: 16.0
+      width_m: 8.0
+      mesh_m: 0.8
+      subdivisions: 1
+      density_kg_m3: 1440.0
+      main_diameter_m: 0.0005
+      main_modulus_pa: 748700000.0
+      side_diameter_m: 0.002
+      side_modulus_pa: 46200000.0
+      towing_diameter_m: 0.002
+      towing_modulus_pa: 59500000.0
+      block_circle_diameter_m: 21.2
+    launch:
+      block_mass_kg: 0.17
+      speed_mps: 30.0
+      angle_deg: 16.0
+      stowed_scale: 0.05
+      stowed_jitter_m: 0.005
+      cabin_depth_m: 0.4
+      unfold_resistance_n: 0.25
+    launcher:
+      bore_diameter_m: 0.02
+      barrel_travel_m: 0.25
+      chamber_length_m: 0.05
+      propellant_force_j_kg: 950000.0
+      heat_ratio: 1.25
+      secondary_work: 1.05
+      shape_chi: 1.0
+      shape_lambda: 0.0
+      shape_mu: 0.0
+      burn_rate_per_s_pa: 0.0002
+      pressure_exponent: 1.0
+      shot_start_pressure_pa: 200000.0
+      ignition_z: 0.01
+    solver:
+      dt_s: 0.0
+      cfl_fraction: 0.9
+      damping_ratio: 0.03
+      duration_s: 3.0
+      record_interval_s: 0.01
+    contact:
+      self_enabled: true
+      friction: 0.2
+      skin_m: 0.01
+      horizon_s: 0.01
+    target:
+      enabled: true
+      distance_m: 40.0
+      offset_y_m: 0.0
+      offset_z_m: 0.0
+      body_x_m: 2.0
+      body_y_m: 2.0
+      body_z_m: 3.0
+      mass_kg: 1500.0
+      wings_enabled: true
+      wing_gap_m: 3.0
+      wing_span_m: 6.0
+      wing_width_m: 2.0
+      wing_thickness_m: 0.05
+      spin_axis_x: 0.0
+      spin_axis_y: 0.0
+      spin_axis_z: 1.0
+      spin_rate_deg_s: 15.0
+      friction: 0.3
+    capture:
+      wrap_blocks: 8
+      wrap_contact_s: 0.5
+    environment:
+      gravity_mps2: 0.0
+      elevation_deg: 90.0
+    run:
+      seed: 0
+      ensemble: 1
+    node:
+      real_time_factor: 1.0
+      step_rate_hz: 100.0
+      markers_rate_hz: 30.0
+      blocks_rate_hz: 100.0
+      metrics_rate_hz: 100.0
+      diagnostics_rate_hz: 2.0
+      tension_scale_n: 10.0
+    log:
+      enabled: true
+      directory: runs
+      flush_s: 1.0
+      chunk_kib: 256
