@@ -1,4 +1,4 @@
-"""Native Jazzy installs: `ros2 launch tethernet_ros capture.launch.py [params_file:=...] [rviz:=false]`.
+"""Native Jazzy: `ros2 launch tethernet_ros capture.launch.py [params_file:=...] [rviz:=false]`.
 
 Starts capture_node with a params file (default: the installed config/default.yaml) and,
 unless rviz:=false, RViz on sim time with config/capture.rviz. (Not runnable from the PyPI
@@ -17,12 +17,14 @@ def generate_launch_description():
     params = LaunchConfiguration('params_file')
     return LaunchDescription([
         DeclareLaunchArgument('params_file',
-                              default_value=PathJoinSubstitution([share, 'config', 'default.yaml']),
+                              default_value=PathJoinSubstitution(
+                                  [share, 'config', 'default.yaml']),
                               description='ROS 2 params file of the capture node'),
         DeclareLaunchArgument('rviz', default_value='true', description='start RViz'),
         Node(package='tethernet_ros', executable='capture_node', name='tethernet_capture',
              parameters=[params], output='screen'),
         Node(package='rviz2', executable='rviz2', output='screen',
              arguments=['-d', PathJoinSubstitution([share, 'config', 'capture.rviz'])],
-             parameters=[{'use_sim_time': True}], condition=IfCondition(LaunchConfiguration('rviz'))),
+             parameters=[{'use_sim_time': True}],
+             condition=IfCondition(LaunchConfiguration('rviz'))),
     ])

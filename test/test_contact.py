@@ -1,5 +1,4 @@
 """Contact: no tunnelling, Coulomb friction, conservation, no energy gain, wing strike."""
-import math
 
 import numpy as np
 import pytest

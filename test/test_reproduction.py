@@ -72,5 +72,7 @@ def test_at_20_mps_the_area_never_reaches_80_percent(sweeps):
 
 def test_faster_launch_widens_the_shape_preserving_range(sweeps):
     _, mid, fast = sweeps['launch.speed_mps']
-    width = lambda s: s['shape_preserving_m'][1]['mean'] - s['shape_preserving_m'][0]['mean']  # noqa: E731
+    def width(stats):
+        start, end = stats['shape_preserving_m']
+        return end['mean'] - start['mean']
     assert width(fast) > width(mid)

@@ -119,9 +119,10 @@ def _print_table(summary: dict) -> None:
               f"{outcome['spin_after_deg_s']:.2f} deg/s, peak contact force "
               f"{outcome['peak_contact_force_n']:.0f} N")
     mean = lambda v: v['mean'] if isinstance(v, dict) else v  # noqa: E731
-    print(f"dt {mean(summary['dt_s']) * 1e3:.4g} ms (stable {mean(summary['stable_dt_s']) * 1e3:.4g}"
-          f" ms), {mean(summary['elements']):.0f} elements, "
-          f"{summary.get('ensemble', 1)} run(s), solver wall {mean(summary['wall_s']):.3g} s per run")
+    dt_ms, stable_ms = mean(summary['dt_s']) * 1e3, mean(summary['stable_dt_s']) * 1e3
+    print(f"dt {dt_ms:.4g} ms (stable {stable_ms:.4g} ms), {mean(summary['elements']):.0f} "
+          f"elements, {summary.get('ensemble', 1)} run(s), solver wall "
+          f"{mean(summary['wall_s']):.3g} s per run")
 
 
 def cmd_simulate(args) -> int:
