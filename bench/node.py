@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,9 +37,10 @@ def _cpu_s(pid: int) -> float:
 def run(subdivisions: int, rtf: float) -> dict:
     domain = fresh_domain_id()
     start = time.perf_counter()
+    logs = tempfile.mkdtemp(prefix='tethernet_bench_logs_')  # the node logs, as in use
     proc = NodeProcess(MISSION, f'net.subdivisions:={subdivisions}',
                        f'node.real_time_factor:={rtf}', 'solver.duration_s:=600.0',
-                       domain_id=domain)
+                       f'log.directory:={logs}', domain_id=domain)
     client = Client(domain)
     try:
         markers = client.subscribe(MarkerArray, f'{NODE}/net_markers')
