@@ -113,8 +113,9 @@ class CaptureNode(Node):
 
     # -- model and state ------------------------------------------------------------------
     def _build(self, cfg: Config) -> None:
+        solver = Solver(build_model(cfg, cfg.run.seed), cfg)  # may refuse: nothing changed yet
         self.close_log()
-        self.solver = Solver(build_model(cfg, cfg.run.seed), cfg)
+        self.solver = solver
         self.run_cfg = cfg
         self.state = IDLE
         self.paused = False
