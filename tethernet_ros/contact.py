@@ -197,18 +197,17 @@ def needs_rebuild(x, x_build, v, frame, budget, dt, moved):
 
 
 @njit(cache=True, boundscheck=False)
-def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, gaps, moved, mu, dt,
-                 reach_step, stats):
+def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, gaps, moved, mu, dt, stats):
     """Apply speculative normal and friction impulses to v (n, 3) for every candidate pair.
 
-    A pair whose build-time gap, less what its nodes have moved since (`moved`), still
-    exceeds one step of approach is skipped without computing its closest points.
+    `moved` (from `needs_rebuild`) bounds how far each node has gone since the build plus
+    how far it goes in this step, in the build's frame: a pair whose build-time gap exceeds
+    what its two segments can have closed is skipped without computing its closest points.
 
     Run after the velocity update and before the position update. The contacts found in a
     first pass over the candidates are then relaxed together (sequential impulses with
     accumulated, clamped normal impulses: ITERATIONS passes) so that a node touching several
-    tethers ends the step approaching none of them. Deterministic order. `reach_step` bounds
-    how much closer any two points can get within the step (m).
+    tethers ends the step approaching none of them. Deterministic order.
     """
     n_pairs = pairs.shape[0]
     geo = np.empty((n_pairs, 6))   # s, u, nx, ny, nz, gap of each contact
@@ -223,9 +222,10 @@ def self_contact(x, v, inv_mass, elem_i, elem_j, radius, pairs, gaps, moved, mu,
         b = elem_j[e1]
         c = elem_i[e2]
         d = elem_j[e2]
-        if gaps[p] - max(moved[a], moved[b]) - max(moved[c], moved[d]) > reach_step:
+        reach_step = max(moved[a], moved[b]) + max(moved[c], moved[d])
+        if gaps[p] > reach_step:
             continue
-        # cheap reject: bounding spheres of the two segments, with one step of approach
+        # cheap reject: bounding spheres of the two segments, with that approach
         mx = 0.5 * (x[a, 0] + x[b, 0] - x[c, 0] - x[d, 0])
         my = 0.5 * (x[a, 1] + x[b, 1] - x[c, 1] - x[d, 1])
         mz = 0.5 * (x[a, 2] + x[b, 2] - x[c, 2] - x[d, 2])

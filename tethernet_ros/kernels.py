@@ -128,14 +128,6 @@ def update_position(x, v, dt):
 
 
 @njit(cache=True, boundscheck=False)
-def max_speed(v):
-    top = 0.0
-    for i in range(v.shape[0]):
-        top = max(top, v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
-    return math.sqrt(top)
-
-
-@njit(cache=True, boundscheck=False)
 def advance_contact(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damping,
                     reduced_mass, folded, unfold_force, gravity, dt, n_steps, force, tension,
                     time_s, self_on, elem_radius, pairs, gaps, x_build, frame, budget, moved,
@@ -154,10 +146,10 @@ def advance_contact(x, v, inv_mass, elem_i, elem_j, rest_length, stiffness, damp
                              budget)
                 pairs, gaps = build_pairs(x, elem_i, elem_j, elem_radius, budget, folded)
                 x_build[:, :] = x
-                moved[:] = 0.0
+                needs_rebuild(x, x_build, v, frame, budget, dt, moved)  # moved = this step
                 stats[S_REBUILDS] += 1
             self_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, pairs, gaps, moved,
-                         contact_params[P_MU], dt, 2.0 * dt * max_speed(v), stats)
+                         contact_params[P_MU], dt, stats)
             stats[S_STEPS] += 1
         if target_on:
             target_contact(x, v, inv_mass, elem_i, elem_j, elem_radius, node_radius, tstate,
