@@ -57,11 +57,11 @@ def recording_cost(subdivisions: int, tmp: Path) -> dict:
         for rep in range(50):
             msgs = build[name](rep * 0.01)
             t0 = time.perf_counter()
-            blobs = [(topic, type(msg), serialize_message(msg)) for topic, msg in msgs]
+            blobs = [(topic, ros_messages.type_name(msg), serialize_message(msg))
+                     for topic, msg in msgs]
             t1 = time.perf_counter()
             for topic, kind, data in blobs:
-                log.write(topic + kind.__name__, f'{kind.__module__.split(".")[0]}/msg/'
-                          f'{kind.__name__}', data, rep)
+                log.write(topic + kind, kind, data, rep)
             writes.append(time.perf_counter() - t1)
             sers.append(t1 - t0)
         cost[name] = statistics.median(writes) * rate  # s of CPU per wall second

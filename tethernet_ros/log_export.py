@@ -19,11 +19,6 @@ from .target import E_FIRST_CONTACT, E_FIRST_WING, E_PEAK_FORCE, build_target
 NS = f'/{NODE_NAME}'
 
 
-def _type_name(msg) -> str:
-    kind = type(msg)
-    return f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
-
-
 def write_run(result: RunResult, path: Path) -> RunLog:
     cfg, m = result.config, result.model
     n = cfg.node
@@ -35,7 +30,8 @@ def write_run(result: RunResult, path: Path) -> RunLog:
     with RunLog(path, cfg, source='tethernet simulate', chunk_bytes=cfg.log.chunk_kib * 1024,
                 flush_s=cfg.log.flush_s) as log:
         def emit(topic: str, msg, t: float) -> None:
-            log.write(topic, _type_name(msg), serialize_message(msg), int(round(t * 1e9)))
+            log.write(topic, ros_messages.type_name(msg), serialize_message(msg),
+                      int(round(t * 1e9)))
 
         boxes = result.target_boxes
         for k, t in enumerate(result.time_s):

@@ -175,9 +175,8 @@ class CaptureNode(Node):
             return
         data = serialize_message(msg)
         publisher.publish(data)
-        kind = type(msg)
-        self.log.write(publisher.topic_name, f'{kind.__module__.split(".")[0]}/msg/'
-                       f'{kind.__name__}', data, int(round(self.sim_time_s * 1e9)))
+        self.log.write(publisher.topic_name, ros_messages.type_name(msg), data,
+                       int(round(self.sim_time_s * 1e9)))
 
     @property
     def running(self) -> bool:

@@ -23,6 +23,12 @@ METRIC_NAMES = ('launch_distance_m', 'long_side_m', 'short_side_m', 'area_m2',
                 'target_spin_deg_s', 'peak_contact_force_n')
 
 
+def type_name(msg) -> str:
+    """'pkg/msg/Type' of a message instance (as rosbag2 names schemas)."""
+    kind = type(msg)
+    return f'{kind.__module__.split(".")[0]}/msg/{kind.__name__}'
+
+
 def stamp(time_s: float) -> Time:
     sec = int(time_s)
     return Time(sec=sec, nanosec=int(round((time_s - sec) * 1e9)) % 1_000_000_000)
