@@ -105,3 +105,15 @@ def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path):
     assert 'capture probability' in md and 'Parameter sweep' in md and 'trade_off.png' in md
     assert '<table' in (tmp_path / 'report.html').read_text()
     assert (tmp_path / 'trade_off.png').stat().st_size > 10_000
+
+
+def test_campaign_on_an_existing_cluster_via_scheduler(tmp_path):
+    """`--scheduler tcp://...`: a cluster the user already runs (here one on 127.0.0.1)."""
+    from dask.distributed import LocalCluster
+    spec = parse_spec(CAMPAIGN, runs=3, seed=13)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address='127.0.0.1:0', silence_logs=40) as cluster:
+        assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
+        remote = run_campaign(spec, tmp_path / 'remote', scheduler=cluster.scheduler_address)
+    local = run_campaign(spec, tmp_path / 'local', workers=1)
+    assert remote == local
