@@ -337,6 +337,11 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = (), *
     return _build(values)
 
 
+def applies_at_once(key: str) -> bool:
+    """In the node, node.* keys apply at once; every other key on the next ~/reset."""
+    return key.startswith('node.')
+
+
 def reference_markdown() -> str:
     """The config reference table (README), generated from the schema."""
     lines = ['| key | default | allowed | meaning | node: applies |', '|---|---|---|---|---|']
@@ -344,7 +349,7 @@ def reference_markdown() -> str:
         default = (f'{f.default:g}' if isinstance(f.default, float)
                    else str(f.default).lower() if isinstance(f.default, bool)
                    else f'`{f.default}`' if isinstance(f.default, str) else f'{f.default}')
-        applies = 'at once' if key.startswith('node.') else 'on ~/reset'
+        applies = 'at once' if applies_at_once(key) else 'on ~/reset'
         lines.append(f"| `{key}` | {default} | {describe_range(key)} | {f.metadata['doc']} "
                      f"| {applies} |")
     return '\n'.join(lines) + '\n'

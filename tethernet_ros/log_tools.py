@@ -41,8 +41,9 @@ def read_metadata(path: Path) -> dict[str, dict[str, str]]:
     return out
 
 
-def logged_config(path: Path) -> Config:
-    meta = read_metadata(path)
+def logged_config(path: Path, meta: dict | None = None) -> Config:
+    """The configuration a log was recorded with (`meta`: its metadata, if already read)."""
+    meta = read_metadata(path) if meta is None else meta
     if METADATA_RUN not in meta:
         raise LogError(f'{path}: no {METADATA_RUN!r} metadata; not a tethernet run log')
     return load_config(text=meta[METADATA_RUN]['config_yaml'])
@@ -64,7 +65,7 @@ def info(path: Path) -> dict:
         'type': summary.schemas[summary.channels[cid].schema_id].name, 'messages': count}
         for cid, count in sorted(stats.channel_message_counts.items())}
     meta = read_metadata(path)
-    cfg = logged_config(path)
+    cfg = logged_config(path, meta)
     result = json.loads(meta[METADATA_RESULT]['json']) if METADATA_RESULT in meta else None
     return {'path': str(path), 'messages': stats.message_count,
             'duration_s': (stats.message_end_time - stats.message_start_time) / 1e9,

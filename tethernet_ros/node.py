@@ -32,7 +32,7 @@ from .config import NODE_NAME, Config
 from .errors import ConfigError, DivergenceError, ModelError
 from .metrics import geometry_series
 from .model import build_model
-from .outcome import live_state, spin_deg_s
+from .outcome import live_state, outcome_fields, spin_deg_s
 from .run_log import RunLog, log_path
 from .ros_params import current_config, declare_all
 from .solver import Solver
@@ -156,17 +156,7 @@ class CaptureNode(Node):
         s = self.solver
         if s.target is None:
             return None
-        ev = s.events
-        wing = bool(ev[E_FIRST_WING] >= 0)
-        wrapped = self.wrap_time_s is not None
-        return {'first_contact_s': float(ev[E_FIRST_CONTACT]) if ev[E_FIRST_CONTACT] >= 0 else None,
-                'wrapped': wrapped, 'wrap_time_s': self.wrap_time_s, 'wing_strike': wing,
-                'missed': bool(ev[E_LAST_BODY] < 0), 'captured': wrapped and not wing,
-                'result': ('wing strike' if wing else 'captured' if wrapped
-                           else 'missed' if ev[E_LAST_BODY] < 0 else 'contact without wrap'),
-                'spin_before_deg_s': spin_deg_s(s.target, s.target.state0),
-                'spin_after_deg_s': spin_deg_s(s.target, s.tstate),
-                'peak_contact_force_n': float(ev[E_PEAK_FORCE])}
+        return outcome_fields(s.target, s.events, self.wrap_time_s, s.target.state0, s.tstate)
 
     def _emit(self, publisher, msg) -> None:
         """Publish, and log while a run is recorded: serialised once for both."""

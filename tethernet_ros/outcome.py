@@ -50,55 +50,68 @@ def spin_deg_s(target: TargetModel, state: np.ndarray) -> float:
     return math.degrees(float(np.linalg.norm(omega)))
 
 
-def capture_outcome(cfg: Config, model: NetModel, target: TargetModel, time_s: np.ndarray,
-                    positions: np.ndarray, states: np.ndarray, events: np.ndarray) -> dict:
-    """The outcome dict; `events` (T, N_EVENTS) is the kernel's event record at each frame."""
+def wrap_condition(cfg: Config, model: NetModel, target: TargetModel, time_s: np.ndarray,
+                   positions: np.ndarray, states: np.ndarray, events: np.ndarray) -> np.ndarray:
+    """(T,) bool: enough blocks beyond the body's far face while body contact has lasted,
+    unbroken, long enough. positions (T, n, 3), states (T, 13), events (T, N_EVENTS)."""
     axis = model.launch_axis
     far = body_far_face(target, states, axis)
     behind = (positions[:, model.block_nodes] @ axis > far[:, None]).sum(axis=1)
-    in_contact = (events[:, E_LAST_BODY] >= 0) & (time_s - events[:, E_LAST_BODY] <= STREAK_GAP_S)
-    streak = np.where(in_contact, time_s - events[:, E_STREAK_START], 0.0)
-    wrapped_frames = np.nonzero((behind >= cfg.capture.wrap_blocks)
-                                & (streak >= cfg.capture.wrap_contact_s))[0]
-    last = events[-1]
-    first_contact = float(last[E_FIRST_CONTACT]) if last[E_FIRST_CONTACT] >= 0 else None
-    wing = last[E_FIRST_WING] >= 0
-    missed = bool(last[E_LAST_BODY] < 0)
-    wrapped = wrapped_frames.size > 0
+    touching = (events[:, E_LAST_BODY] >= 0) & (time_s - events[:, E_LAST_BODY] <= STREAK_GAP_S)
+    streak = np.where(touching, time_s - events[:, E_STREAK_START], 0.0)
+    return (behind >= cfg.capture.wrap_blocks) & (streak >= cfg.capture.wrap_contact_s)
+
+
+def outcome_fields(target: TargetModel, events: np.ndarray, wrap_time_s: float | None,
+                   state_before: np.ndarray, state_after: np.ndarray) -> dict:
+    """The outcome keys shared by `tethernet simulate` and the node, from the last events."""
+    wing = bool(events[E_FIRST_WING] >= 0)
+    missed = bool(events[E_LAST_BODY] < 0)
+    wrapped = wrap_time_s is not None
     return {
-        'first_contact_s': first_contact,
-        'wrapped': bool(wrapped),
-        'wrap_time_s': float(time_s[wrapped_frames[0]]) if wrapped else None,
-        'wing_strike': bool(wing),
-        'wing_strike_time_s': float(last[E_FIRST_WING]) if wing else None,
-        'wing_strike_point_m': [float(last[k]) for k in (E_WING_X, E_WING_Y, E_WING_Z)]
+        'first_contact_s': float(events[E_FIRST_CONTACT]) if events[E_FIRST_CONTACT] >= 0
+        else None,
+        'wrapped': wrapped,
+        'wrap_time_s': wrap_time_s,
+        'wing_strike': wing,
+        'wing_strike_time_s': float(events[E_FIRST_WING]) if wing else None,
+        'wing_strike_point_m': [float(events[k]) for k in (E_WING_X, E_WING_Y, E_WING_Z)]
         if wing else None,
         'missed': missed,
-        'captured': bool(wrapped and not wing),
+        'captured': wrapped and not wing,
         'result': ('wing strike' if wing else 'captured' if wrapped else 'missed' if missed
                    else 'contact without wrap'),
-        'blocks_behind_max': int(behind.max()),
-        'blocks_behind_at_end': int(behind[-1]),
-        'longest_body_contact_s': float(last[E_LONGEST_STREAK]),
-        'spin_before_deg_s': spin_deg_s(target, states[0]),
-        'spin_after_deg_s': spin_deg_s(target, states[-1]),
-        'peak_contact_force_n': float(last[E_PEAK_FORCE]),
-        'target_speed_after_mps': float(np.linalg.norm(states[-1, 3:6])),
+        'longest_body_contact_s': float(events[E_LONGEST_STREAK]),
+        'spin_before_deg_s': spin_deg_s(target, state_before),
+        'spin_after_deg_s': spin_deg_s(target, state_after),
+        'peak_contact_force_n': float(events[E_PEAK_FORCE]),
+        'target_speed_after_mps': float(np.linalg.norm(state_after[3:6])),
     }
+
+
+def capture_outcome(cfg: Config, model: NetModel, target: TargetModel, time_s: np.ndarray,
+                    positions: np.ndarray, states: np.ndarray, events: np.ndarray) -> dict:
+    """The outcome dict; `events` (T, N_EVENTS) is the kernel's event record at each frame."""
+    wrapped = np.nonzero(wrap_condition(cfg, model, target, time_s, positions, states,
+                                        events))[0]
+    far = body_far_face(target, states, model.launch_axis)
+    behind = (positions[:, model.block_nodes] @ model.launch_axis > far[:, None]).sum(axis=1)
+    return {**outcome_fields(target, events[-1],
+                             float(time_s[wrapped[0]]) if wrapped.size else None,
+                             states[0], states[-1]),
+            'blocks_behind_max': int(behind.max()),
+            'blocks_behind_at_end': int(behind[-1])}
 
 
 def live_state(cfg: Config, model: NetModel, target: TargetModel, x: np.ndarray,
                tstate: np.ndarray, events: np.ndarray, time_s: float) -> str:
     """The capture state at this instant: 'deploying', 'contact', 'captured' or
-    'wing strike' (the same criteria as `capture_outcome`)."""
+    'wing strike' (the criteria of `capture_outcome`, on one frame)."""
     if events[E_FIRST_WING] >= 0:
         return 'wing strike'
     if events[E_FIRST_CONTACT] < 0:
         return 'deploying'
-    far = body_far_face(target, tstate[None], model.launch_axis)[0]
-    behind = int(np.sum(x[model.block_nodes] @ model.launch_axis > far))
-    touching = events[E_LAST_BODY] >= 0 and time_s - events[E_LAST_BODY] <= STREAK_GAP_S
-    streak = time_s - events[E_STREAK_START] if touching else 0.0
-    if behind >= cfg.capture.wrap_blocks and streak >= cfg.capture.wrap_contact_s:
+    if wrap_condition(cfg, model, target, np.array([time_s]), x[None], tstate[None],
+                      events[None])[0]:
         return 'captured'
     return 'contact'

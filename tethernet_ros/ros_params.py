@@ -9,13 +9,8 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from .config import FIELDS, Config, describe_range
+from .config import FIELDS, Config, applies_at_once, describe_range
 
-
-
-def applies_at_once(key: str) -> bool:
-    """node.* keys apply at once; every other key on the next ~/reset (README table)."""
-    return key.startswith('node.')
 
 
 def descriptor(key: str) -> ParameterDescriptor:
