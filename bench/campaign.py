@@ -17,10 +17,11 @@ from tethernet_ros.rehearsal.campaign import draw, parse_spec, run_campaign, run
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = 24
+SHORT = ['solver.duration_s=3']  # 3 s runs (launch to wrap): a throughput, not an outcome
 
 
 def main() -> None:
-    spec = parse_spec(ROOT / 'config' / 'campaign.yaml', runs=RUNS, seed=3)
+    spec = parse_spec(ROOT / 'config' / 'campaign.yaml', runs=RUNS, seed=3, overrides=SHORT)
     config_yaml = dump_params_file(spec.config)
     run_one(config_yaml, draw(spec, 0))  # warm the numba cache
     in_process = []
@@ -35,7 +36,8 @@ def main() -> None:
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           host='127.0.0.1', dashboard_address='127.0.0.1:0',
                           silence_logs=40) as cluster, tempfile.TemporaryDirectory() as tmp:
-            warm = parse_spec(ROOT / 'config' / 'campaign.yaml', runs=workers, seed=99)
+            warm = parse_spec(ROOT / 'config' / 'campaign.yaml', runs=workers, seed=99,
+                              overrides=SHORT)
             run_campaign(warm, Path(tmp) / 'warm', scheduler=cluster.scheduler_address)
             t0 = time.perf_counter()
             run_campaign(spec, Path(tmp) / 'timed', scheduler=cluster.scheduler_address)

@@ -1,6 +1,8 @@
 # A Monte Carlo capture campaign: the default mission (below, as for the node) plus the
 # dispersions of the hardware and the target in `tethernet_campaign`. Every run draws from its
 # own generator seeded by (seed, run index): reproducible, any run re-simulable alone.
+# A run counts as a capture when it ends `secured` (closed around the body and held, no wing
+# strike): the line closes about 5.5 s after launch, so the runs last 10 s.
 # `tethernet campaign --config config/campaign.yaml --runs 200 --seed 1 --out campaign`
 tethernet_campaign:
   runs: 200
@@ -55,7 +57,7 @@ tethernet_capture:
       dt_s: 0.0
       cfl_fraction: 0.9
       damping_ratio: 0.03
-      duration_s: 3.0
+      duration_s: 10.0
       record_interval_s: 0.01
     contact:
       self_enabled: true

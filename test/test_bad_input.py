@@ -231,6 +231,9 @@ CASES = [  # (id, command, expected fragment of the one-line message[, extra env
      "argument --seed: '-1': must be an integer in [0, 2147483647]"),
     ('sweep-set-run', CLI + ['sweep', '--vary', 'launch.speed_mps=20', '--set', 'run.seed=3'],
      '--set run.* has no effect here'),
+    ('sweep-vary-inert', CLI + ['sweep', '--vary', 'closing.delay_s=0,1'],
+     'closing.delay_s is used only with closing.trigger=delay (this config has '
+     'closing.trigger=blocks); add --set closing.trigger=delay'),
     ('sweep-out-is-file', CLI + ['sweep', '--vary', 'launch.speed_mps=20', '--out',
                                  P + 'afile'], '--out {in}/afile: exists and is not a directory'),
     # campaign: the file
@@ -268,6 +271,9 @@ CASES = [  # (id, command, expected fragment of the one-line message[, extra env
                                      '0'], "argument --workers: '0': must be an integer in [1, "),
     ('campaign-seed-text', CLI + ['campaign', '--config', P + 'c_draw.yaml', '--seed', 'x'],
      "argument --seed: 'x': must be an integer"),
+    ('campaign-set-range', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),
+                                  '--set', 'solver.duration_s=-1'],
+     'solver.duration_s = -1.0: out of range, allowed [0.01, 600]'),
     ('campaign-out-is-file', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),
                                     '--out', P + 'afile'], 'exists and is not a directory'),
     ('campaign-other-results', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),

@@ -8,12 +8,13 @@ import pytest
 
 from tethernet_ros.capture.simulation import ensemble_seeds, simulate
 from tethernet_ros.config import ConfigError, load_config
-from tethernet_ros.rehearsal.campaign import completed, draw, parse_spec, run_campaign
+from tethernet_ros.rehearsal.campaign import completed, draw, parse_spec, run_campaign, summarise
 from tethernet_ros.rehearsal.sweep import parse_vary, run_sweep
 
 from conftest import CONFIG_DIR
 
 CAMPAIGN = CONFIG_DIR / 'campaign.yaml'
+SHORT = ['solver.duration_s=3']  # the machinery, not the outcome: 3 s runs
 
 
 def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path):
@@ -33,7 +34,7 @@ def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path):
 
 
 def test_runs_are_drawn_from_their_own_seed():
-    spec = parse_spec(CAMPAIGN, runs=5, seed=7)
+    spec = parse_spec(CAMPAIGN, runs=5, seed=7, overrides=SHORT)
     assert draw(spec, 3) == draw(spec, 3)
     assert draw(spec, 3) != draw(spec, 4)
     params = draw(spec, 2)
@@ -44,7 +45,7 @@ def test_runs_are_drawn_from_their_own_seed():
 
 @pytest.fixture(scope='module')
 def short_spec():
-    return parse_spec(CAMPAIGN, runs=20, seed=11)
+    return parse_spec(CAMPAIGN, runs=20, seed=11, overrides=SHORT)
 
 
 def test_campaign_same_results_on_one_and_two_workers(short_spec, tmp_path):
@@ -60,7 +61,7 @@ def test_campaign_same_results_on_one_and_two_workers(short_spec, tmp_path):
 
 
 def test_interrupted_campaign_resumes_without_repeating_or_losing(tmp_path):
-    spec = parse_spec(CAMPAIGN, runs=6, seed=5)
+    spec = parse_spec(CAMPAIGN, runs=6, seed=5, overrides=SHORT)
     full = run_campaign(spec, tmp_path / 'full', workers=2)
     part = tmp_path / 'part'
     part.mkdir()
@@ -95,7 +96,7 @@ def test_bad_dispersion_spec_is_a_clear_error(tmp_path, body, fragment):
 
 
 def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path):
-    run_campaign(parse_spec(CAMPAIGN, runs=3, seed=2), tmp_path, workers=1)
+    run_campaign(parse_spec(CAMPAIGN, runs=3, seed=2, overrides=SHORT), tmp_path, workers=1)
     run_sweep(load_config(paper_config_path), parse_vary(['launch.block_mass_kg=0.15,0.19']),
               ensemble=1, seed=0, out=tmp_path)
     proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'report', str(tmp_path)],
@@ -110,10 +111,40 @@ def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path):
 def test_campaign_on_an_existing_cluster_via_scheduler(tmp_path):
     """`--scheduler tcp://...`: a cluster the user already runs (here one on 127.0.0.1)."""
     from dask.distributed import LocalCluster
-    spec = parse_spec(CAMPAIGN, runs=3, seed=13)
+    spec = parse_spec(CAMPAIGN, runs=3, seed=13, overrides=SHORT)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host='127.0.0.1',
                       dashboard_address='127.0.0.1:0', silence_logs=40) as cluster:
         assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
         remote = run_campaign(spec, tmp_path / 'remote', scheduler=cluster.scheduler_address)
     local = run_campaign(spec, tmp_path / 'local', workers=1)
     assert remote == local
+
+
+def test_capture_probability_counts_only_secured_runs():
+    def row(i, res):
+        return {'index': i, 'outcome': {'result': res}, 'overrides': {}, 'blocks': {},
+                'stowed_seed': i, 'indices': dict.fromkeys(
+                    ('max_long_side_m', 'max_short_side_m', 'max_area_m2',
+                     'deployment_distance_m'), 1.0)}
+    rows = [row(0, 'secured'), row(1, 'captured'), row(2, 'released'), row(3, 'secured')]
+    report = summarise(rows)
+    assert report['secured'] == 2 and report['capture_probability'] == 0.5
+    assert [r['index'] for r in report['failed_runs']] == [1, 2]
+
+
+def test_sweep_over_closing_delay_and_winch_speed(tmp_path):
+    cfg = load_config(CONFIG_DIR / 'default.yaml',
+                      ['closing.trigger=delay', 'solver.duration_s=2.5'])
+    rows = run_sweep(cfg, parse_vary(['closing.delay_s=0,0.5', 'closing.reel_speed_mps=2,5'],
+                                     cfg), ensemble=1, seed=0, out=tmp_path)
+    assert [(r['closing.delay_s'], r['closing.reel_speed_mps']) for r in rows] == [
+        (0.0, 2.0), (0.0, 5.0), (0.5, 2.0), (0.5, 5.0)]
+    for r in rows:
+        assert r['capture_probability'] in (0.0, 1.0)
+        assert sum(r['outcomes'].values()) == 1
+        lo, hi = r['capture_probability_95ci']
+        assert lo <= r['capture_probability'] <= hi
+    starts = {r['closing.delay_s']: r['closing_start_s'] for r in rows}
+    assert starts[0.5] - starts[0.0] == pytest.approx(0.5, abs=0.02)
+    assert (tmp_path / 'capture_probability.png').stat().st_size > 10_000
+    assert 'capture_probability' in (tmp_path / 'sweep.md').read_text()

@@ -100,6 +100,8 @@ def _parser() -> argparse.ArgumentParser:
     cam = sub.add_parser('campaign', help='a Monte Carlo capture campaign on Dask')
     cam.add_argument('--config', type=Path, required=True,
                      help='params file with a tethernet_campaign section (dispersions)')
+    cam.add_argument('--set', dest='overrides', action='append', default=[], metavar='KEY=VALUE',
+                     help="override a key of the campaign's mission (e.g. solver.duration_s=3)")
     cam.add_argument('--runs', type=int_in(1, 1_000_000))
     cam.add_argument('--seed', type=_range('run.seed'))
     cam.add_argument('--out', type=Path, default=Path('campaign'))
@@ -292,7 +294,7 @@ def cmd_sweep(args) -> int:
     cfg = load_config(args.config, args.overrides)
     if any(o.strip().startswith('run.') for o in args.overrides):
         raise InputError('sweep: --set run.* has no effect here; use --seed and --ensemble')
-    axes = parse_vary(args.vary)
+    axes = parse_vary(args.vary, cfg)
     total = len(grid(cfg, axes))
     with tqdm(total=total, delay=1.0, file=sys.stderr, desc='sweep', unit='point') as bar:
         rows = run_sweep(cfg, axes, ensemble=args.ensemble, seed=args.seed, out=args.out,
@@ -314,7 +316,8 @@ def cmd_campaign(args) -> int:
             raise InputError('--workers starts a local cluster: drop it with --scheduler')
         if not SCHEDULER.match(args.scheduler):
             raise InputError(f'--scheduler {args.scheduler!r}: expected tcp://HOST:PORT')
-    spec = parse_spec(args.config, runs=args.runs, seed=args.seed)
+    spec = parse_spec(args.config, runs=args.runs, seed=args.seed,
+                      overrides=args.overrides)
     bars = []  # the bar starts once the cluster is up and the output checked
 
     def progress(done, total):

@@ -175,6 +175,31 @@ def campaign_figure(report: dict, rows: list[dict], path: Path) -> Path:
     return _save(fig, path, 110)
 
 
+def capture_probability(rows: list[dict], keys: list[str], path: Path) -> Path:
+    """Capture probability (fraction secured, Wilson 95 % bars) against the first swept key,
+    one curve per value of the others."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        label = ', '.join(f'{k}={r[k]:g}' for k in keys[1:])
+        groups.setdefault(label, []).append(r)
+    for label, group in groups.items():
+        x = [r[keys[0]] for r in group]
+        p = np.array([r['capture_probability'] for r in group])
+        ci = np.array([r['capture_probability_95ci'] for r in group])
+        ax.errorbar(x, p, yerr=[p - ci[:, 0], ci[:, 1] - p], fmt='o-', capsize=4,
+                    label=label or None)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(keys[0])
+    ax.set_ylabel('capture probability (secured)')
+    ax.grid(alpha=0.3)
+    if len(groups) > 1:
+        ax.legend(fontsize=8)
+    ax.set_title(f"Capture probability against {keys[0]} "
+                 f"({sum(rows[0]['outcomes'].values())} runs a point, 95 % Wilson bars)")
+    return _save(fig, path, 110)
+
+
 def trade_off(rows: list[dict], key: str, path: Path) -> Path:
     """Deployment quality against recoil and chamber pressure along a sweep."""
     fig, ax = plt.subplots(figsize=(7, 4.5))

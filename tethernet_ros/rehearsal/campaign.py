@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tethernet_ros.capture.outcome import SECURED
 from tethernet_ros.config import (
     FIELDS,
     Config,
@@ -82,11 +83,12 @@ class CampaignSpec:
     seed: int
 
 
-def parse_spec(path: Path, *, runs: int | None = None, seed: int | None = None) -> CampaignSpec:
-    """Read and validate a campaign file and every run it draws; errors name the file, the
-    key and what is allowed."""
+def parse_spec(path: Path, *, runs: int | None = None, seed: int | None = None,
+               overrides: list[str] = ()) -> CampaignSpec:
+    """Read and validate a campaign file (with 'KEY=VALUE' `overrides` of its mission) and
+    every run it draws; errors name the file, the key and what is allowed."""
     text = read_text(path, 'campaign file')
-    cfg = load_config(path, text=text)
+    cfg = load_config(path, overrides, text=text)
     body = parse_yaml(text, f'campaign file {path}').get(SECTION)
     if body is None:
         warnings.warn(f'{path}: no {SECTION} section: every run is the nominal mission, only '
@@ -327,19 +329,20 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Capture probability with its Wilson interval, outcomes, index statistics."""
+    """Capture probability (the fraction of runs `secured`: closed around the body and held
+    to the end, no wing strike) with its Wilson interval, outcomes, index statistics."""
     from tethernet_ros.capture.statistics import value_stats as _stats
     n = len(rows)
     results = [((r['outcome'] or {}).get('result') or 'no target') for r in rows]
-    captured = sum(res == 'captured' for res in results)
+    secured = sum(res == SECURED for res in results)
     breakdown = {res: results.count(res) for res in sorted(set(results))}
     indices = {k: _stats([r['indices'][k] for r in rows])
                for k in ('max_long_side_m', 'max_short_side_m', 'max_area_m2',
                          'deployment_distance_m')}
     failed = [{'index': r['index'], 'result': res, 'overrides': r['overrides'],
                'blocks': r['blocks'], 'stowed_seed': r['stowed_seed']}
-              for r, res in zip(rows, results) if res != 'captured']
-    lo, hi = wilson(captured, n)
-    return {'runs': n, 'captured': captured, 'capture_probability': captured / n if n else 0.0,
+              for r, res in zip(rows, results) if res != SECURED]
+    lo, hi = wilson(secured, n)
+    return {'runs': n, 'secured': secured, 'capture_probability': secured / n if n else 0.0,
             'capture_probability_95ci': [lo, hi], 'outcomes': breakdown, 'indices': indices,
             'failed_runs': failed}

@@ -77,7 +77,7 @@ def write_report(directory: Path) -> list[Path]:
             if s:
                 parts.append(f"| {key} | {s['mean']:.3f} | {s['sd']:.3f} | {s['min']:.3f} | "
                              f"{s['max']:.3f} |")
-        parts += ['', f'![campaign]({fig.name})', '', f"Runs that did not capture: "
+        parts += ['', f'![campaign]({fig.name})', '', f"Runs not secured: "
                   f"{len(report['failed_runs'])} (parameters in campaign.json, `failed_runs`)."]
     if sweep_rows is not None:
         key = next(iter(sweep_rows[0]))

@@ -1,7 +1,8 @@
 """`tethernet sweep`: a grid over config keys; deployment, capture, recoil and pressure per point.
 
 The paper's Tables 4 and 5 (block mass, launch speed) as Markdown and CSV, with overlaid
-curves like its Figs. 17 and 19.
+curves like its Figs. 17 and 19; with a target, the capture probability at each point (the
+fraction of its seeded runs `secured`, with the Wilson interval) and its plot.
 """
 from __future__ import annotations
 
@@ -10,15 +11,22 @@ import itertools
 import json
 from pathlib import Path
 
+from tethernet_ros.capture.outcome import SECURED
 from tethernet_ros.config import FIELDS, Config, ConfigError, parse_override, validate_value
 from tethernet_ros.rehearsal.ballistics import summary as ballistics_summary
+from tethernet_ros.rehearsal.campaign import wilson
 
 COLUMNS = ('max_long_side_m', 'max_short_side_m', 'max_area_m2', 'deployment_distance_m')
 NOT_SWEPT = ('run.', 'node.', 'log.')  # the seed and ensemble have options; the rest is unused
+USED_ONLY_WITH = {'closing.delay_s': ('closing.trigger', 'delay'),
+                  'closing.trigger_blocks': ('closing.trigger', 'blocks')}
 
 
-def parse_vary(texts: list[str]) -> list[tuple[str, list]]:
-    """'KEY=V1,V2,...' (or 'KEY=[V1, V2]') -> [(key, validated values)]; errors name --vary."""
+def parse_vary(texts: list[str], cfg: Config | None = None) -> list[tuple[str, list]]:
+    """'KEY=V1,V2,...' (or 'KEY=[V1, V2]') -> [(key, validated values)]; errors name --vary.
+    With the swept `cfg`, a key its other settings make inert (closing.delay_s without the
+    delay trigger) is refused."""
+    flat = (cfg or Config()).flat()
     axes = []
     for text in texts:
         key, raw = parse_override(text, '--vary')
@@ -31,6 +39,12 @@ def parse_vary(texts: list[str]) -> list[tuple[str, list]]:
             raise ConfigError(f'--vary {text!r}: {key} cannot be swept (allowed: the net, '
                               'launch, launcher, solver, contact, target, capture and '
                               'environment keys; --seed and --ensemble set the runs)')
+        if key in USED_ONLY_WITH:
+            needs, value = USED_ONLY_WITH[key]
+            if needs not in (k for k, _ in axes) and flat[needs] != value:
+                raise ConfigError(f'--vary {text!r}: {key} is used only with {needs}={value} '
+                                  f'(this config has {needs}={flat[needs]}); add --set '
+                                  f'{needs}={value}')
         if key in (k for k, _ in axes):
             raise ConfigError(f'--vary {text!r}: {key} is already varied')
         try:
@@ -74,7 +88,12 @@ def run_sweep(cfg: Config, axes: list[tuple[str, list]], *, ensemble: int, seed:
                'recoil_impulse_total_ns': launcher['recoil_impulse_total_ns'],
                'propellant_mass_g': launcher['propellant_mass_g']}
         if 'outcome' in stats:
-            row['capture_fraction'] = stats['outcome'].get('captured_fraction')
+            secured = stats['outcome']['results'].get(SECURED, 0)
+            row['capture_probability'] = secured / ensemble
+            row['capture_probability_95ci'] = list(wilson(secured, ensemble))
+            row['outcomes'] = stats['outcome']['results']
+            for key in ('closing_start_s', 'closed_s'):  # means over the runs that reach it
+                row[key] = (stats['outcome'].get(key) or {}).get('mean')
         rows.append(row)
         curves.append((', '.join(f'{k}={v}' for k, v in zip(keys, point)), results[0]))
         if progress is not None:
@@ -83,6 +102,9 @@ def run_sweep(cfg: Config, axes: list[tuple[str, list]], *, ensemble: int, seed:
         write_tables(rows, out)
         from tethernet_ros.plots.figures import sweep_curves
         sweep_curves(curves, cfg, out / 'sweep_curves.png')
+        if 'capture_probability' in rows[0]:
+            from tethernet_ros.plots.figures import capture_probability
+            capture_probability(rows, keys, out / 'capture_probability.png')
     return rows
 
 
@@ -111,7 +133,10 @@ def markdown_table(rows: list[dict]) -> str:
             elif isinstance(value, float):
                 cells.append(f'{value:.4g}')
             elif isinstance(value, list):
-                cells.append(' to '.join(f'{v:.1f}' for v in value))
+                digits = 2 if n == 'capture_probability_95ci' else 1
+                cells.append(' to '.join(f'{v:.{digits}f}' for v in value))
+            elif isinstance(value, dict):
+                cells.append(', '.join(f'{k} {v}' for k, v in value.items()))
             else:
                 cells.append(str(value))
         lines.append('| ' + ' | '.join(cells) + ' |')
