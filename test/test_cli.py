@@ -83,3 +83,12 @@ def test_from_log_takes_seed_and_set_on_top(tmp_path):
     assert again.returncode == 0 and direct.returncode == 0, again.stderr + direct.stderr
     a, b = json.loads(again.stdout), json.loads(direct.stdout)
     assert a['seed'] == 4 and a['max_area_m2'] == b['max_area_m2']
+
+
+def test_out_with_a_target_draws_the_capture_sequence(tmp_path):
+    proc = _run('--config', str(CONFIG_DIR / 'default.yaml'), '--set', 'solver.duration_s=2.5',
+                '--out', str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert 'fig1_sequence.png' in proc.stdout
+    for name in ('fig14_snapshots.png', 'fig1_sequence.png'):
+        assert (tmp_path / name).stat().st_size > 20_000

@@ -78,6 +78,19 @@ def test_cli_log_reads_back_completely(cli_log):
         summary['outcome']['first_contact_s'])
 
 
+def test_cli_log_draws_the_closing_line_and_the_tether(cli_log):
+    """Every markers message of the default mission carries the closing line's loop (closed:
+    first point repeated) and the main tether, each in its own namespace."""
+    bag, _ = cli_log
+    for _, msg in _read_all(_mcap(bag))[MARKERS]:
+        by = {(m.ns, m.id): m for m in msg.markers}
+        line = by[(names.MARKER_NS_CLOSING, names.MARKER_CLOSING_LINE)]
+        tether = by[(names.MARKER_NS_TETHER, names.MARKER_MAIN_TETHER)]
+        assert len(line.points) > 10 and line.points[0] == line.points[-1]
+        assert len(tether.points) == 2
+        assert (names.MARKER_NS_TETHER, names.MARKER_CHASER) in by
+
+
 def test_cli_log_schemas_are_rosbag2_style(cli_log):
     bag, _ = cli_log
     with open(_mcap(bag), 'rb') as fh:
@@ -314,9 +327,19 @@ def test_replay_writes_a_recording_with_the_logged_values(cli_log, tmp_path):
     entities = _rrd_columns(rrd)
     for name in ('/net/tethers', '/net/nodes', '/net/blocks', '/net/blocks/trails',
                  '/target/body', '/target/wings', '/series/area/area_m2',
-                 '/series/geometry/long_side_m', '/series/tension/towing_max_n'):
+                 '/series/geometry/long_side_m', '/series/tension/towing_max_n',
+                 '/net/closing_line', '/net/main_tether'):
         assert name in entities, sorted(entities)
     topics = _read_all(_mcap(bag))
+    for entity, ns in (('/net/closing_line', names.MARKER_NS_CLOSING),
+                       ('/net/main_tether', names.MARKER_NS_TETHER)):
+        logged = next(m for m in topics[MARKERS][-1][1].markers if m.ns == ns and m.id == 0)
+        batch = entities[entity][-1]
+        col = next(c for c in batch.schema.names if c.endswith('strips'))
+        last = batch.column(col).to_pylist()[-1][0]
+        assert len(last) == len(logged.points) >= 2
+        assert last[0] == pytest.approx([logged.points[0].x, logged.points[0].y,
+                                         logged.points[0].z], rel=1e-6)
     logged_area = [dict(zip(m.name, m.position))['area_m2']
                    for _, m in topics[METRICS]]
     replayed = []
@@ -338,7 +361,7 @@ def test_plot_writes_the_figures(cli_log, tmp_path, inside):
     bag, _ = cli_log
     proc = _cli('plot', str(_mcap(bag) if inside else bag), '--out', str(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    for name in ('fig15_deployment.png', 'fig14_snapshots.png'):
+    for name in ('fig15_deployment.png', 'fig14_snapshots.png', 'fig1_sequence.png'):
         assert (tmp_path / name).stat().st_size > 20_000
 
 
@@ -357,3 +380,14 @@ def test_mission_runs_end_to_end(tmp_path):
     for f in files:
         assert f.stat().st_size > 0
     assert any(f.suffix == '.rrd' for f in files)
+
+
+def test_sequence_times_follow_the_capture():
+    from tethernet_ros.config import load_config
+    from tethernet_ros.plots.figures import sequence_times
+    cfg = load_config(MISSION)
+    times = sequence_times(20.0, {'closed_s': 5.4, 'result': 'secured'}, cfg)
+    tow = 5.4 + cfg.towing.delay_s
+    assert [t for t, _ in times] == pytest.approx([1, 2, 3, 4, 5.4, tow, (tow + 20) / 2, 20])
+    assert times[-1][1] == 'end (secured)'
+    assert [t for t, _ in sequence_times(3.0, {'result': 'captured'}, cfg)] == [1, 2, 3]

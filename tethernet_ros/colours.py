@@ -1,4 +1,5 @@
-"""The colours every view of the net shares (RViz markers, Foxglove live view), RGBA in [0, 1]."""
+"""The colours the views of the net share (RViz markers, Foxglove live view, replay, plots),
+RGBA in [0, 1]."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,6 +8,8 @@ SLACK_RGBA = (0.6, 0.6, 0.6, 0.6)
 BLOCK_RGBA = (1.0, 0.55, 0.0, 1.0)
 BODY_RGBA = (0.75, 0.75, 0.7, 0.9)
 WING_RGBA = (0.2, 0.3, 0.8, 0.8)
+CLOSING_RGBA = (0.85, 0.15, 0.15, 1.0)  # the closing line where it is drawn in one colour
+TETHER_RGBA = (0.1, 0.6, 0.25, 1.0)    # the main tether, likewise
 
 
 def tension_rgba(tension_n: np.ndarray, scale_n: float) -> np.ndarray:

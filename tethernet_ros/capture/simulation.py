@@ -4,6 +4,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from tethernet_ros.capture.metrics import (
 from tethernet_ros.capture.run import DIVERGED, CaptureRun
 from tethernet_ros.config import Config
 from tethernet_ros.physics.model import NetModel
+from tethernet_ros.physics.rigging import Rigging, tether_ends
 
 Progress = Callable[[float], None]  # called with simulated seconds advanced
 
@@ -48,6 +50,20 @@ class RunResult:
     outcome: dict | None = None          # capture outcome, target on
     rig_history: list[dict] | None = None  # closing line and tether metrics, when present
     chaser_states: np.ndarray | None = None  # (T, 13), tether on
+
+    @cached_property
+    def _rig_parts(self) -> Rigging:
+        return Rigging(self.config, self.model)  # the run's line path, bridle and spool point
+
+    def rig_geometry(self, k: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Recorded frame k's closing line path (m, 3) and main tether (2, 3: spool, bridle);
+        None for a part the run does not have."""
+        if self.rig_history is None:
+            return None, None
+        parts, x = self._rig_parts, self.positions[k]
+        tether = None if self.chaser_states is None else tether_ends(
+            x, self.chaser_states[k], parts.attach_body, parts.bridle)
+        return parts.line_points(x), tether
 
     def summary(self) -> dict:
         """The JSON object `tethernet simulate --json` prints for one run."""
@@ -121,7 +137,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         peak_tension_n=peak, peak_tension_time_s=peak_time, wall_s=wall,
         contact=solver.contact_summary(), target_states=states,
         target_boxes=solver.boxes if targeted else None, events_history=events,
-        outcome=run.outcome())
+        outcome=run.outcome(), rig_history=rig, chaser_states=chaser)
 
 
 def ensemble_seeds(seed: int, n: int) -> list[int]:

@@ -207,11 +207,17 @@ def _simulate(args, cfg) -> int:
     summary = summaries[0] if n == 1 else ensemble_summary(summaries)
     if args.out is not None:
         from tethernet_ros.capture.timeseries import write_csv
-        from tethernet_ros.plots.figures import capture_snapshots, deployment_panels
+        from tethernet_ros.plots.figures import (
+            capture_sequence,
+            capture_snapshots,
+            deployment_panels,
+        )
         for res in results:
             write_csv(res, args.out / f'timeseries_seed{res.seed}.csv')
         deployment_panels(results, args.out / 'fig15_deployment.png')
         capture_snapshots(results[0], args.out / 'fig14_snapshots.png')
+        if results[0].outcome:
+            capture_sequence(results[0], args.out / 'fig1_sequence.png')
         (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
     if args.mcap is not None:
         from tethernet_ros.ros.export import write_run
@@ -225,7 +231,8 @@ def _simulate(args, cfg) -> int:
         if args.mcap is not None:
             print(f"logged {summary['mcap']['messages']} messages to {args.mcap}")
         if args.out is not None:
-            print(f'wrote {args.out}/: fig15_deployment.png, fig14_snapshots.png, '
+            sequence = ', fig1_sequence.png' if results[0].outcome else ''
+            print(f'wrote {args.out}/: fig15_deployment.png, fig14_snapshots.png{sequence}, '
                   'timeseries_seed*.csv, summary.json')
     return 0
 

@@ -34,6 +34,9 @@ class LogData:
     segment_colors: list[np.ndarray] = field(default_factory=list)  # (e, 4) uint8
     nodes: list[np.ndarray] = field(default_factory=list)          # (n, 3)
     boxes: list[list[tuple]] = field(default_factory=list)         # [(centre, half, xyzw, ns)]
+    closing_lines: list[np.ndarray | None] = field(default_factory=list)  # (m, 3) closed loop
+    tethers: list[np.ndarray | None] = field(default_factory=list)  # (2, 3) spool to bridle
+    chasers: list[np.ndarray | None] = field(default_factory=list)  # (3,) chaser centre
     block_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     block_xyz: np.ndarray = field(default_factory=lambda: np.zeros((0, 10, 3)))
     block_speed: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))
@@ -73,6 +76,13 @@ def load(path: Path) -> LogData:
                             (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
                              m.pose.orientation.w), m.color.b > m.color.r)
                            for m in msg.markers if m.ns == ifc.MARKER_NS_TARGET])
+        line = by.get((ifc.MARKER_NS_CLOSING, ifc.MARKER_CLOSING_LINE))
+        tether = by.get((ifc.MARKER_NS_TETHER, ifc.MARKER_MAIN_TETHER))
+        chaser = by.get((ifc.MARKER_NS_TETHER, ifc.MARKER_CHASER))
+        data.closing_lines.append(_xyz(line.points) if line else None)
+        data.tethers.append(_xyz(tether.points) if tether else None)
+        data.chasers.append(np.array([chaser.pose.position.x, chaser.pose.position.y,
+                                      chaser.pose.position.z]) if chaser else None)
     poses = raw[BLOCK_POSES]
     states = raw[BLOCK_STATE]
     if poses:
@@ -96,6 +106,10 @@ def load(path: Path) -> LogData:
                 [_number({kv.key: kv.value for kv in m.status[0].values}.get(key))
                  for m in diags])
     return data
+
+
+def _xyz(points) -> np.ndarray:
+    return np.array([(p.x, p.y, p.z) for p in points]).reshape(-1, 3)
 
 
 def _number(text) -> float:

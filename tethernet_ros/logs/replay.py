@@ -1,8 +1,8 @@
 """`tethernet replay`: a run log converted into a rerun recording, whole columns at a time.
 
-rerun's own MCAP loader shows MarkerArray only as generic fields, so the net, blocks and
-target are converted to rerun archetypes here, on a `sim_time` timeline, with a default
-blueprint: the 3-D scene beside the time series.
+rerun's own MCAP loader shows MarkerArray only as generic fields, so the net, blocks, target,
+closing line and main tether are converted to rerun archetypes here, on a `sim_time`
+timeline, with a default blueprint: the 3-D scene beside the time series.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from tethernet_ros.colours import CLOSING_RGBA, TETHER_RGBA
 from tethernet_ros.logs.reader import LogData, load
 
 TRAIL_S = 0.5
@@ -59,6 +60,15 @@ def send(rec: rr.RecordingStream, data: LogData) -> None:
                          columns=rr.Points3D.columns(
                              positions=np.concatenate(data.nodes)).partition(
                              [len(n) for n in data.nodes]))
+        for entity, strips, colour in (('net/closing_line', data.closing_lines, CLOSING_RGBA),
+                                       ('net/main_tether', data.tethers, TETHER_RGBA)):
+            if any(s is not None for s in strips):
+                present = [k for k, s in enumerate(strips) if s is not None]
+                rec.send_columns(entity, indexes=_time(data.marker_t[present]),
+                                 columns=rr.LineStrips3D.columns(
+                                     strips=[strips[k] for k in present],
+                                     colors=[colour] * len(present)).partition(
+                                     [1] * len(present)))
         for label, is_wing in (('body', False), ('wings', True)):
             frames = [[b for b in boxes if b[3] == is_wing] for boxes in data.boxes]
             if not any(frames):

@@ -15,6 +15,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from tethernet_ros.capture.metrics import AREA_LIMIT_M2_FRACTION  # noqa: E402
 from tethernet_ros.capture.outcome import rotations  # noqa: E402
 from tethernet_ros.capture.simulation import RunResult  # noqa: E402
+from tethernet_ros.colours import CLOSING_RGBA, TETHER_RGBA  # noqa: E402
 from tethernet_ros.config import Config  # noqa: E402
 from tethernet_ros.physics.target import EDGES  # noqa: E402
 from tethernet_ros.reference import PAPER_BASELINE  # noqa: E402
@@ -37,6 +38,31 @@ class Snapshot:
     segments: np.ndarray         # (e, 2, 3)
     blocks: np.ndarray           # (10, 3)
     box_edges: list[np.ndarray]  # each (2, 3)
+    line: np.ndarray | None = None    # (m, 3) the closing line's loop
+    tether: np.ndarray | None = None  # (2, 3) the main tether, spool to bridle
+
+
+def _draw(ax, f: Snapshot, a: int, b: int, *, frame_wings: bool = True) -> None:
+    """One view of a snapshot (axes a, b of the launcher frame), framed on the net and the
+    target (its main body only if not `frame_wings`); the tether runs off the panel towards
+    the chaser."""
+    ax.add_collection(LineCollection(f.segments[:, :, [a, b]], colors='tab:blue', lw=0.6))
+    ax.plot(f.blocks[:, a], f.blocks[:, b], 'o', color='tab:orange', ms=3)
+    for edge in f.box_edges:
+        ax.plot(edge[:, a], edge[:, b], color='k', lw=0.8)
+    if f.line is not None:
+        loop = np.vstack([f.line, f.line[:1]])
+        ax.plot(loop[:, a], loop[:, b], color=CLOSING_RGBA, lw=1.2)
+    edges = f.box_edges if frame_wings else f.box_edges[:len(EDGES)]  # the body's come first
+    framed = np.concatenate([f.segments.reshape(-1, 3), f.blocks] + list(edges))
+    lo, hi = framed.min(axis=0), framed.max(axis=0)
+    pad = 0.08 * max(hi[a] - lo[a], hi[b] - lo[b], 1.0)
+    if f.tether is not None:
+        ax.plot(f.tether[:, a], f.tether[:, b], color=TETHER_RGBA, lw=1.2)
+    ax.set_xlim(lo[a] - pad, hi[a] + pad)
+    ax.set_ylim(lo[b] - pad, hi[b] + pad)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.grid(alpha=0.3)
 
 
 def panels(curves: Sequence[Curve], cfg: Config, path: Path) -> Path:
@@ -72,26 +98,52 @@ def panels(curves: Sequence[Curve], cfg: Config, path: Path) -> Path:
 
 def snapshots(frames: Sequence[Snapshot], title: str, path: Path) -> Path:
     """Fig. 14-style series: net and target from the side (x-z) and from the launcher (y-z)."""
-    fig, axes = plt.subplots(2, len(frames), figsize=(4 * len(frames), 7.5), sharex='row',
-                             sharey='row', squeeze=False)
+    fig, axes = plt.subplots(2, len(frames), figsize=(4 * len(frames), 7.5), squeeze=False)
     for col, f in enumerate(frames):
         for row, (a, b, label) in enumerate(((0, 2, 'x (m), side view'),
                                              (1, 2, 'y (m), from the launcher'))):
             ax = axes[row, col]
-            ax.add_collection(LineCollection(f.segments[:, :, [a, b]], colors='tab:blue',
-                                             lw=0.6))
-            ax.plot(f.blocks[:, a], f.blocks[:, b], 'o', color='tab:orange', ms=3)
-            for edge in f.box_edges:
-                ax.plot(edge[:, a], edge[:, b], color='k', lw=0.8)
-            ax.set_aspect('equal', adjustable='box')
-            ax.autoscale_view()
+            _draw(ax, f, a, b)
             ax.set_xlabel(label)
             ax.set_ylabel('z (m)')
-            ax.grid(alpha=0.3)
             if row == 0:
                 ax.set_title(f't = {f.time_s:.2f} s')
     fig.suptitle(title)
     return _save(fig, path, 100)
+
+
+def sequence(frames: Sequence[Snapshot], labels: Sequence[str], title: str,
+             path: Path) -> Path:
+    """Fig. 1-style sequence: side views (x-z) of the capture, four to a row, each titled
+    with its time and what happens then; closing line red, main tether green."""
+    cols = 4
+    rows = -(-len(frames) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.6 * rows), squeeze=False)
+    for ax, f, label in zip(axes.flat, frames, labels):
+        _draw(ax, f, 0, 2, frame_wings=False)
+        ax.set_title(f't = {f.time_s:.2f} s{": " + label if label else ""}', fontsize=10)
+        ax.set_xlabel('x (m), down range')
+        ax.set_ylabel('z (m)')
+    for ax in axes.flat[len(frames):]:
+        ax.set_visible(False)
+    fig.suptitle(title)
+    return _save(fig, path, 100)
+
+
+def sequence_times(end_s: float, outcome: dict | None, cfg: Config) -> list[tuple[float, str]]:
+    """The instants of the sequence: 1, 2, 3 and 4 s (the paper's Fig. 1), then the line
+    closed, the towing thrust on, midway through the towing and the end; each with its
+    label, those the run does not reach left out."""
+    out = outcome or {}
+    times = [(t, '') for t in (1.0, 2.0, 3.0, 4.0)]
+    closed = out.get('closed_s')
+    if closed is not None:
+        times.append((closed, 'line closed'))
+        if cfg.tether.enabled and cfg.towing.force_n > 0:
+            tow = closed + cfg.towing.delay_s
+            times += [(tow, 'towing starts'), ((tow + end_s) / 2, 'towing')]
+    times.append((end_s, f"end ({out['result']})" if out.get('result') else 'end'))
+    return [(t, label) for t, label in times[:-1] if t < end_s] + times[-1:]
 
 
 def _save(fig, path: Path, dpi: int) -> Path:
@@ -222,19 +274,31 @@ def deployment_panels(results: Sequence[RunResult], path: Path) -> Path:
                   results[0].config, path)
 
 
+def _result_frame(result: RunResult, t: float) -> Snapshot:
+    """The recorded frame of `result` nearest to time t."""
+    m = result.model
+    k = int(np.argmin(np.abs(result.time_s - t)))
+    x = result.positions[k]
+    edges = []
+    if result.target_states is not None:
+        state = result.target_states[k]
+        rot = rotations(state[None, 6:10])[0]
+        for box in result.target_boxes:
+            edges += box_edges(state[0:3] + rot @ box[0:3], box[3:6], rot)
+    line, tether = result.rig_geometry(k)
+    return Snapshot(float(result.time_s[k]), np.stack([x[m.elem_i], x[m.elem_j]], 1),
+                    x[m.block_nodes], edges, line, tether)
+
+
 def capture_snapshots(result: RunResult, path: Path) -> Path:
     """Fig. 14-style snapshots of a run, written to `path`."""
-    m = result.model
-    frames = []
-    for t in snapshot_times(result.time_s, result.series['area_m2'], result.outcome):
-        k = int(np.argmin(np.abs(result.time_s - t)))
-        x = result.positions[k]
-        edges = []
-        if result.target_states is not None:
-            state = result.target_states[k]
-            rot = rotations(state[None, 6:10])[0]
-            for box in result.target_boxes:
-                edges += box_edges(state[0:3] + rot @ box[0:3], box[3:6], rot)
-        frames.append(Snapshot(float(result.time_s[k]), np.stack([x[m.elem_i], x[m.elem_j]], 1),
-                               x[m.block_nodes], edges))
+    frames = [_result_frame(result, t)
+              for t in snapshot_times(result.time_s, result.series['area_m2'], result.outcome)]
     return snapshots(frames, outcome_title(result.outcome), path)
+
+
+def capture_sequence(result: RunResult, path: Path) -> Path:
+    """Fig. 1-style sequence of a run through closing and towing, written to `path`."""
+    times = sequence_times(float(result.time_s[-1]), result.outcome, result.config)
+    return sequence([_result_frame(result, t) for t, _ in times], [lab for _, lab in times],
+                    outcome_title(result.outcome), path)

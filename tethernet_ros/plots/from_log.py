@@ -1,4 +1,5 @@
-"""`tethernet plot`: the Fig. 15 panels and Fig. 14 snapshots of a run log, as PNG."""
+"""`tethernet plot`: the Fig. 15 panels, the Fig. 14 snapshots and (with a target) the
+Fig. 1-style capture sequence of a run log, as PNG."""
 from __future__ import annotations
 
 import json
@@ -16,6 +17,8 @@ from tethernet_ros.plots.figures import (
     box_edges,
     outcome_title,
     panels,
+    sequence,
+    sequence_times,
     snapshot_times,
     snapshots,
 )
@@ -34,15 +37,21 @@ def plot_log(path: Path, out: Path) -> list[Path]:
     outcome = result.get('outcome')
     written = [panels([Curve(path.stem, data.metric_t, data.metrics)], data.config,
                       out / 'fig15_deployment.png')]
-    area = np.interp(data.marker_t, data.metric_t, data.metrics['area_m2'])
-    frames = []
-    for t in snapshot_times(data.marker_t, area, outcome):
+    def frame(t: float) -> Snapshot:
         k = int(np.argmin(np.abs(data.marker_t - t)))
         b = int(np.argmin(np.abs(data.block_t - data.marker_t[k])))
         edges = []
         for centre, half, xyzw, _ in data.boxes[k]:
             edges += box_edges(centre, half, _rotation(xyzw))
-        frames.append(Snapshot(float(data.marker_t[k]), data.segments[k], data.block_xyz[b],
-                               edges))
-    written.append(snapshots(frames, outcome_title(outcome), out / 'fig14_snapshots.png'))
+        return Snapshot(float(data.marker_t[k]), data.segments[k], data.block_xyz[b], edges,
+                        data.closing_lines[k], data.tethers[k])
+
+    area = np.interp(data.marker_t, data.metric_t, data.metrics['area_m2'])
+    title = outcome_title(outcome)
+    written.append(snapshots([frame(t) for t in snapshot_times(data.marker_t, area, outcome)],
+                             title, out / 'fig14_snapshots.png'))
+    if outcome:
+        times = sequence_times(float(data.marker_t[-1]), outcome, data.config)
+        written.append(sequence([frame(t) for t, _ in times], [label for _, label in times],
+                                title, out / 'fig1_sequence.png'))
     return written

@@ -14,7 +14,6 @@ from tethernet_ros import interface as names
 from tethernet_ros.capture.outcome import metric_values
 from tethernet_ros.capture.simulation import RunResult
 from tethernet_ros.logs.writer import RunLog
-from tethernet_ros.physics.rigging import Rigging, tether_ends
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros import messages as ros_messages
 
@@ -84,19 +83,16 @@ def _frame_metrics(result: RunResult):
 def _frame_rig_markers(result: RunResult):
     """(k, t) -> the closing line and tether markers of recorded frame k (none without)."""
     cfg = result.config
-    parts = Rigging(cfg, result.model)  # the run's path, bridle and spool point
-    tethered = parts.tether is not None
 
     def at(k: int, t: float) -> list:
         if result.rig_history is None:
             return []
-        rig, x = result.rig_history[k], result.positions[k]
-        chaser = result.chaser_states[k] if tethered else None
+        rig = result.rig_history[k]
+        line, tether = result.rig_geometry(k)
         return ros_messages.rig_markers(
-            t, cfg.node.tension_scale_n, line=parts.line_points(x),
-            line_tension_n=rig.get('closing_tension_n', 0.0),
-            tether=(tether_ends(x, chaser, parts.attach_body, parts.bridle) if tethered
-                    else None),
-            tether_tension_n=rig.get('tether_tension_n', 0.0), chaser=chaser,
+            t, cfg.node.tension_scale_n, line=line,
+            line_tension_n=rig.get('closing_tension_n', 0.0), tether=tether,
+            tether_tension_n=rig.get('tether_tension_n', 0.0),
+            chaser=result.chaser_states[k] if tether is not None else None,
             chaser_size_m=cfg.chaser.size_m)
     return at
