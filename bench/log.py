@@ -4,8 +4,8 @@
   node publishes at its default rates (markers 30 Hz, blocks 100 Hz, metrics 100 Hz,
   diagnostics 2 Hz, /clock every 100 Hz tick), as a fraction of the step budget (1 s of wall
   time per wall second). The node serialises each message once and publishes the bytes, so
-  the added cost is the MCAP write (chunking, zstd compression, indexing); the serialisation
-  itself, which publishing needs anyway, is reported beside it;
+  the added cost is the MCAP write (chunking, zstd compression, indexing); building and
+  serialising the messages, which publishing needs anyway, is reported beside it;
 - bytes per simulated second of a logged 4 s mission;
 - the time `tethernet replay` takes to convert that 4 s run to .rrd.
 """
@@ -42,23 +42,22 @@ def recording_cost(subdivisions: int, tmp: Path) -> dict:
                   'metrics': n.metrics_rate_hz, 'diagnostics': n.diagnostics_rate_hz,
                   'clock': n.step_rate_hz}
     boxes, tstate = s.boxes, s.tstate
-    build = {
-        'markers': lambda t: [('/m', ros_messages.net_markers(s.model, s.x, s.tension, boxes,
-                                                              tstate, t, 10.0))],
-        'blocks': lambda t: [('/b', m) for m in _flatten(
-            ros_messages.block_messages(s.model, s.x, s.v, s.tension, t))],
-        'metrics': lambda t: [('/x', ros_messages.metrics({'area_m2': 1.0}, t))],
-        'diagnostics': lambda t: [('/d', ros_messages.diagnostics(b'\x00', 'ok', {'a': 1}, t))],
-        'clock': lambda t: [('/c', ros_messages.clock(t))],
+    build = {  # (topic, type name, serialised message), as the node builds them
+        'markers': lambda t: [('/m', ros_messages.MARKER_ARRAY, ros_messages.markers_message(
+            ros_messages.net_markers(s.model, s.x, s.tension, boxes, tstate, 10.0), t))],
+        'blocks': lambda t: _blocks(ros_messages.block_messages(s.model, s.x, s.v, s.tension,
+                                                                t)),
+        'metrics': lambda t: [('/x', *_serialised(ros_messages.metrics({'area_m2': 1.0}, t)))],
+        'diagnostics': lambda t: [('/d', *_serialised(
+            ros_messages.diagnostics(b'\x00', 'ok', {'a': 1}, t)))],
+        'clock': lambda t: [('/c', *_serialised(ros_messages.clock(t)))],
     }
     cost, serialise = {}, {}
     for name, rate in per_second.items():
         writes, sers = [], []
         for rep in range(50):
-            msgs = build[name](rep * 0.01)
             t0 = time.perf_counter()
-            blobs = [(topic, ros_messages.type_name(msg), serialize_message(msg))
-                     for topic, msg in msgs]
+            blobs = build[name](rep * 0.01)
             t1 = time.perf_counter()
             for topic, kind, data in blobs:
                 log.write(topic + kind, kind, data, rep)
@@ -71,13 +70,17 @@ def recording_cost(subdivisions: int, tmp: Path) -> dict:
     total = sum(cost.values())
     return {'subdivisions': subdivisions, 'recording_s_per_wall_s': total,
             'fraction_of_step_budget': total, 'by_stream_s_per_wall_s': cost,
-            'serialisation_s_per_wall_s': sum(serialise.values()),
+            'build_and_serialise_s_per_wall_s': sum(serialise.values()),
             'close_s': time.perf_counter() - t0}
 
 
-def _flatten(triple):
-    poses, odoms, state = triple
-    return [poses, *odoms, state]
+def _serialised(msg) -> tuple[str, bytes]:
+    return ros_messages.type_name(msg), serialize_message(msg)
+
+
+def _blocks(blocks) -> list[tuple[str, str, bytes]]:
+    return [('/b', ros_messages.POSE_ARRAY, blocks.poses), ('/b', ros_messages.JOINT_STATE,
+            blocks.state)] + [('/b', ros_messages.ODOMETRY, o) for o in blocks.odometry]
 
 
 def replay_row(tmp: Path) -> dict:

@@ -1,9 +1,12 @@
 """Capture-node benchmark: prints one JSON object. Run: python bench/node.py
 
-For subdivisions 1 and 2, the default mission (contact on), markers at 30 Hz and block states
-at 100 Hz: the real-time factor held at a target of 1 over WINDOW_S of wall time (from /clock)
-and the CPU time the node used; the largest factor it sustains (target 0 = as fast as
-possible); and the time from process start to the first marker (warm numba cache). Rows with
+For subdivisions 1, 2 and 4, the default mission (contact on), markers at 30 Hz and block
+states at 100 Hz: the real-time factor held at a target of 1 over WINDOW_S of wall time (from
+/clock), the CPU time the node used and where its wall time went (`wall_fraction`: solver,
+building messages, publishing, logging, idle, from its diagnostics); the largest factor it
+sustains (target 0 = as fast as possible) against the factor `tethernet simulate` reaches
+over the same simulated span; and the time from process start to the first marker (warm
+numba cache). Rows with
 `live_view: true` run the same with the Foxglove live view on and a WebSocket client
 subscribed to every channel (so the node encodes every scene): their CPU time against the
 row without it is the live view's cost, as a fraction of the step budget (one CPU second per
@@ -23,6 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -79,6 +83,22 @@ def _watch(port: int, stop: threading.Event, received: list) -> None:
     asyncio.run(watch())
 
 
+def _wall_parts(msg) -> dict[str, float]:
+    """The node's cumulative wall time per part (diagnostics wall_<part>_s), in s."""
+    values = {kv.key: kv.value for kv in msg.status[0].values}
+    return {key[5:-2]: float(v) for key, v in values.items()
+            if key.startswith('wall_') and key.endswith('_s')}
+
+
+def simulate_factor(subdivisions: int, sim_s: float) -> float:
+    """The real-time factor `tethernet simulate` reaches over the first sim_s of the case."""
+    from tethernet_ros.capture.simulation import simulate
+    from tethernet_ros.config import load_config
+    cfg = load_config(MISSION, [f'net.subdivisions={subdivisions}',
+                                f'solver.duration_s={sim_s:.3f}'])
+    return sim_s / simulate(cfg).wall_s
+
+
 def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
     domain = fresh_domain_id()
     start = time.perf_counter()
@@ -98,16 +118,22 @@ def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
         markers.latest(timeout=60.0)
         first_marker_s = time.perf_counter() - start
         clock = client.subscribe(Clock, '/clock')
+        diagnostics = client.subscribe(DiagnosticArray, '/diagnostics')
         client.call(Trigger, f'{NODE}/launch')
         clock.wait_for(lambda m: m and _sim(m[-1]) > 0.0, timeout=30.0)
         cpu0, wall0, sim0 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
+        parts0 = _wall_parts(diagnostics.latest(timeout=10.0))
         time.sleep(WINDOW_S)  # the measurement window
         cpu1, wall1, sim1 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
+        parts1 = _wall_parts(diagnostics.latest(timeout=10.0))
+        wall = wall1 - wall0
+        share = {part: (parts1[part] - parts0[part]) / wall for part in parts0}
+        share['idle'] = 1.0 - sum(share.values())
         return {'subdivisions': subdivisions, 'real_time_factor_target': rtf,
                 'live_view': live, 'live_messages_received': len(received),
-                'real_time_factor_achieved': (sim1 - sim0) / (wall1 - wall0),
-                'sim_s_covered': [sim0, sim1], 'cpu_s_per_wall_s': (cpu1 - cpu0) / (wall1 - wall0),
-                'start_to_first_marker_s': first_marker_s}
+                'real_time_factor_achieved': (sim1 - sim0) / wall,
+                'sim_s_covered': [sim0, sim1], 'cpu_s_per_wall_s': (cpu1 - cpu0) / wall,
+                'wall_fraction': share, 'start_to_first_marker_s': first_marker_s}
     finally:
         stop.set()
         client.close()
@@ -118,10 +144,14 @@ def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
 
 def main() -> None:
     rows = []
-    for sub in (1, 2):
+    for sub in (1, 2, 4):
         rows.append(run(sub, 1.0))
         rows.append(run(sub, 1.0, live=True))
-        rows.append(run(sub, 0.0))
+        fastest = run(sub, 0.0)
+        fastest['simulate_real_time_factor'] = simulate_factor(sub, fastest['sim_s_covered'][1])
+        fastest['node_vs_simulate'] = (fastest['real_time_factor_achieved']
+                                       / fastest['simulate_real_time_factor'])
+        rows.append(fastest)
     cost = {f'subdivisions_{sub}': live['cpu_s_per_wall_s'] - plain['cpu_s_per_wall_s']
             for sub, plain, live in ((r['subdivisions'], r, q) for r, q in zip(rows, rows[1:])
                                      if not r['live_view'] and q['live_view']

@@ -158,7 +158,12 @@ def test_divergence_stops_the_run_and_reset_recovers():
         error = diag.wait_for(lambda m: next(
             (d for d in m if d.status[0].level == DiagnosticStatus.ERROR), None), timeout=60.0)
         assert error.status[0].message == 'diverged'
-        assert 'diverged' in {kv.key: kv.value for kv in error.status[0].values}['error']
+        values = {kv.key: kv.value for kv in error.status[0].values}
+        assert 'diverged' in values['error']
+        spent = {k: float(v) for k, v in values.items() if k.startswith('wall_')}
+        assert set(spent) == {'wall_solver_s', 'wall_messages_s', 'wall_publishing_s',
+                              'wall_logging_s'}
+        assert spent['wall_solver_s'] > 0 and spent['wall_messages_s'] > 0
         assert s.trigger('reset').success
         diag.wait_for(lambda m: m[-1].status[0].message == 'idle'
                       and m[-1].status[0].level == DiagnosticStatus.OK, timeout=15.0)

@@ -1,7 +1,7 @@
 """The node's real-time pacing, fed with made-up wall-clock readings (no DDS, no clock)."""
 import pytest
 
-from tethernet_ros.ros.pacer import MAX_TICK_SIM_S, Pacer
+from tethernet_ros.ros.pacer import FILL_FRACTION, MAX_TICK_SIM_S, Pacer
 
 DT, PERIOD = 1e-3, 0.01
 
@@ -34,11 +34,12 @@ def test_restart_owes_one_period_not_the_pause():
 
 def test_as_fast_as_possible_fills_most_of_the_tick():
     p = Pacer()
-    assert p.steps(0.0, 0.0, PERIOD, DT) == 800  # before any measurement: 10 us a step
+    fill = FILL_FRACTION * PERIOD
+    assert p.steps(0.0, 0.0, PERIOD, DT) == round(fill / 1e-5)  # before any measurement
     p.took(0.0, 800, 0.004, 0.8, 0.0, PERIOD, DT)  # 5 us a step
-    assert p.steps(0.01, 0.0, PERIOD, DT) == 1600
+    assert p.steps(0.01, 0.0, PERIOD, DT) == round(fill / 5e-6)
     p.took(0.01, 1600, 0.5, 2.4, 0.0, PERIOD, DT)  # far over the tick: never 0 steps
-    assert p.steps(0.51, 0.0, PERIOD, DT) == 25
+    assert p.steps(0.51, 0.0, PERIOD, DT) == int(fill / (0.5 / 1600))
     assert p.overruns == 0  # overruns count only against a real-time target
 
 

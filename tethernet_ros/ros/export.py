@@ -31,9 +31,11 @@ def write_run(result: RunResult, path: Path) -> RunLog:
     rig_markers = _frame_rig_markers(result)
     with RunLog(path, cfg, source='tethernet simulate', chunk_bytes=cfg.log.chunk_kib * 1024,
                 flush_s=cfg.log.flush_s) as log:
-        def emit(topic: str, msg, t: float) -> None:
-            log.write(names.resolved(topic), ros_messages.type_name(msg),
-                      serialize_message(msg), int(round(t * 1e9)))
+        def emit(topic: str, msg, t: float, type_name: str | None = None) -> None:
+            """Log a message, or its serialised bytes of type `type_name`."""
+            data = msg if type_name is not None else serialize_message(msg)
+            log.write(names.resolved(topic), type_name or ros_messages.type_name(msg), data,
+                      int(round(t * 1e9)))
 
         boxes = result.target_boxes
         for k, t in enumerate(result.time_s):
@@ -41,16 +43,16 @@ def write_run(result: RunResult, path: Path) -> RunLog:
             tstate = result.target_states[k] if result.target_states is not None else None
             emit(names.CLOCK, ros_messages.clock(t), t)
             if k % every['markers'] == 0:
-                markers = ros_messages.net_markers(m, x, tension, boxes, tstate, t,
-                                                   n.tension_scale_n)
-                markers.markers += rig_markers(k, t)
-                emit(names.NET_MARKERS, markers, t)
+                markers = ros_messages.net_markers(m, x, tension, boxes, tstate,
+                                                   n.tension_scale_n) + rig_markers(k)
+                emit(names.NET_MARKERS, ros_messages.markers_message(markers, t), t,
+                     ros_messages.MARKER_ARRAY)
             if k % every['blocks'] == 0:
-                poses, odoms, state = ros_messages.block_messages(m, x, v, tension, t)
-                emit(names.BLOCK_POSES, poses, t)
-                for topic, odom in zip(odom_topics, odoms):
-                    emit(topic, odom, t)
-                emit(names.BLOCK_STATE, state, t)
+                blocks = ros_messages.block_messages(m, x, v, tension, t)
+                emit(names.BLOCK_POSES, blocks.poses, t, ros_messages.POSE_ARRAY)
+                for topic, odom in zip(odom_topics, blocks.odometry):
+                    emit(topic, odom, t, ros_messages.ODOMETRY)
+                emit(names.BLOCK_STATE, blocks.state, t, ros_messages.JOINT_STATE)
             if k % every['metrics'] == 0:
                 emit(names.METRICS, ros_messages.metrics(metrics(k), t), t)
             if k % every['diagnostics'] == 0:
@@ -81,16 +83,16 @@ def _frame_metrics(result: RunResult):
 
 
 def _frame_rig_markers(result: RunResult):
-    """(k, t) -> the closing line and tether markers of recorded frame k (none without)."""
+    """Frame index k -> the closing line and tether markers of recorded frame k (none without)."""
     cfg = result.config
 
-    def at(k: int, t: float) -> list:
+    def at(k: int) -> list:
         if result.rig_history is None:
             return []
         rig = result.rig_history[k]
         line, tether = result.rig_geometry(k)
         return ros_messages.rig_markers(
-            t, cfg.node.tension_scale_n, line=line,
+            cfg.node.tension_scale_n, line=line,
             line_tension_n=rig.get('closing_tension_n', 0.0), tether=tether,
             tether_tension_n=rig.get('tether_tension_n', 0.0),
             chaser=result.chaser_states[k] if tether is not None else None,

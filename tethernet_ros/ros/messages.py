@@ -1,15 +1,17 @@
-"""ROS messages from solver arrays: markers, block states, metrics, diagnostics. No I/O."""
+"""ROS messages from solver arrays: markers, block states, metrics, diagnostics. No I/O.
+
+The bulky ones (markers, block states) come serialised (ros/cdr.py), with their type names."""
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Twist, Vector3
-from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, Header
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import Header
+from visualization_msgs.msg import Marker
 
 from tethernet_ros.capture.outcome import rotations
 from tethernet_ros.colours import BLOCK_RGBA, BODY_RGBA, WING_RGBA, tension_rgba
@@ -29,8 +31,17 @@ from tethernet_ros.interface import (
     METRIC_NAMES,
     NODE_NAME,
 )
-from tethernet_ros.physics.model import NetModel
+from tethernet_ros.physics.model import N_BLOCKS, NetModel
 from tethernet_ros.physics.target import WING
+from tethernet_ros.ros import cdr
+from tethernet_ros.ros.cdr import MarkerData
+
+MARKER_ARRAY, POSE_ARRAY, ODOMETRY, JOINT_STATE = (
+    'visualization_msgs/msg/MarkerArray', 'geometry_msgs/msg/PoseArray', 'nav_msgs/msg/Odometry',
+    'sensor_msgs/msg/JointState')
+BLOCK_FRAMES = [f'block_{k + 1}' for k in range(N_BLOCKS)]  # child frames and joint names
+NODE_RGBA = (0.1, 0.4, 0.9, 1.0)
+CHASER_RGBA = (0.6, 0.6, 0.65, 0.9)
 
 
 def type_name(msg) -> str:
@@ -50,120 +61,102 @@ def clock(time_s: float) -> Clock:
     return Clock(clock=stamp(time_s))
 
 
-def _points(xyz: np.ndarray) -> list[Point]:
-    return [Point(x=float(a), y=float(b), z=float(c)) for a, b, c in xyz]
+def _stamp(time_s: float) -> tuple[int, int]:
+    t = stamp(time_s)
+    return t.sec, t.nanosec
 
 
-def _colour(rgba: tuple) -> ColorRGBA:
-    r, g, b, a = rgba
-    return ColorRGBA(r=r, g=g, b=b, a=a)
+def _tension_colours(tension: np.ndarray, scale_n: float) -> np.ndarray:
+    """(2e, 4) per-vertex colours of the tether lines (two vertices per element)."""
+    return np.repeat(tension_rgba(np.asarray(tension, float), scale_n), 2, axis=0)
 
 
-def _tension_colours(tension: np.ndarray, scale_n: float) -> list[ColorRGBA]:
-    """Per-vertex colours of the tether lines (two vertices per element)."""
-    colours = []
-    for rgba in tension_rgba(tension, scale_n).tolist():
-        c = _colour(rgba)
-        colours += [c, c]
-    return colours
+def _box_pose(centre: np.ndarray, q_wxyz: np.ndarray) -> tuple:
+    return (*map(float, centre), float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]),
+            float(q_wxyz[0]))
 
 
 def net_markers(model: NetModel, x: np.ndarray, tension: np.ndarray, boxes: np.ndarray | None,
-                tstate: np.ndarray | None, time_s: float, tension_scale_n: float) -> MarkerArray:
+                tstate: np.ndarray | None, tension_scale_n: float) -> list[MarkerData]:
     """Tethers (LINE_LIST coloured by tension), nodes (POINTS), blocks (SPHERE_LIST), and
     the target's body and wings (CUBEs with the target's attitude)."""
-    header = Header(stamp=stamp(time_s), frame_id=FRAME_ID)
     ends = np.empty((2 * model.n_elements, 3))
     ends[0::2], ends[1::2] = x[model.elem_i], x[model.elem_j]
-    lines = Marker(header=header, ns=MARKER_NS_NET, id=MARKER_TETHERS, type=Marker.LINE_LIST,
-                   action=Marker.ADD, pose=Pose(orientation=Quaternion(w=1.0)),
-                   scale=Vector3(x=0.03), points=_points(ends),
-                   colors=_tension_colours(tension, tension_scale_n))
-    nodes = Marker(header=header, ns=MARKER_NS_NET, id=MARKER_NODES, type=Marker.POINTS,
-                   action=Marker.ADD, pose=Pose(orientation=Quaternion(w=1.0)),
-                   scale=Vector3(x=0.06, y=0.06), color=ColorRGBA(r=0.1, g=0.4, b=0.9, a=1.0),
-                   points=_points(x))
-    blocks = Marker(header=header, ns=MARKER_NS_NET, id=MARKER_BLOCKS, type=Marker.SPHERE_LIST,
-                    action=Marker.ADD, pose=Pose(orientation=Quaternion(w=1.0)),
-                    scale=Vector3(x=0.25, y=0.25, z=0.25),
-                    color=_colour(BLOCK_RGBA),
-                    points=_points(x[model.block_nodes]))
-    markers = [lines, nodes, blocks]
+    markers = [
+        MarkerData(MARKER_NS_NET, MARKER_TETHERS, Marker.LINE_LIST, (0.03, 0.0, 0.0),
+                   points=ends, colors=_tension_colours(tension, tension_scale_n)),
+        MarkerData(MARKER_NS_NET, MARKER_NODES, Marker.POINTS, (0.06, 0.06, 0.0),
+                   NODE_RGBA, points=x),
+        MarkerData(MARKER_NS_NET, MARKER_BLOCKS, Marker.SPHERE_LIST, (0.25, 0.25, 0.25),
+                   BLOCK_RGBA, points=x[model.block_nodes])]
     if boxes is not None and tstate is not None:
         q = tstate[6:10]
         rot = rotations(q[None])[0]
         for k, box in enumerate(boxes):
-            centre = tstate[0:3] + rot @ box[0:3]
-            wing = box[6] == WING
-            markers.append(Marker(
-                header=header, ns=MARKER_NS_TARGET, id=MARKER_TARGET_BOXES + k, type=Marker.CUBE,
-                action=Marker.ADD,
-                pose=Pose(position=Point(x=float(centre[0]), y=float(centre[1]),
-                                         z=float(centre[2])),
-                          orientation=Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]),
-                                                 z=float(q[3]))),
-                scale=Vector3(x=float(2 * box[3]), y=float(2 * box[4]), z=float(2 * box[5])),
-                color=_colour(WING_RGBA if wing else BODY_RGBA)))
-    return MarkerArray(markers=markers)
+            markers.append(MarkerData(
+                MARKER_NS_TARGET, MARKER_TARGET_BOXES + k, Marker.CUBE,
+                (float(2 * box[3]), float(2 * box[4]), float(2 * box[5])),
+                WING_RGBA if box[6] == WING else BODY_RGBA,
+                _box_pose(tstate[0:3] + rot @ box[0:3], q)))
+    return markers
 
 
-def rig_markers(time_s: float, tension_scale_n: float, *, line: np.ndarray | None = None,
+def rig_markers(tension_scale_n: float, *, line: np.ndarray | None = None,
                 line_tension_n: float = 0.0, tether: np.ndarray | None = None,
                 tether_tension_n: float = 0.0, chaser: np.ndarray | None = None,
-                chaser_size_m: float = 1.0) -> list[Marker]:
+                chaser_size_m: float = 1.0) -> list[MarkerData]:
     """The closing line (LINE_STRIP through its path, closed), the main tether (LINE_LIST
     from the chaser's spool to the bridle) and the chaser (CUBE), coloured by tension like
     the net's tethers; each in its own namespace."""
-    header = Header(stamp=stamp(time_s), frame_id=FRAME_ID)
-    identity = Pose(orientation=Quaternion(w=1.0))
     out = []
     if line is not None:
-        colour = _tension_colours(np.array([line_tension_n]), tension_scale_n)[0]
-        out.append(Marker(header=header, ns=MARKER_NS_CLOSING, id=MARKER_CLOSING_LINE,
-                          type=Marker.LINE_STRIP, action=Marker.ADD, pose=identity,
-                          scale=Vector3(x=0.05), color=colour,
-                          points=_points(np.vstack([line, line[:1]]))))
+        colour = tuple(tension_rgba(np.array([line_tension_n]), tension_scale_n)[0])
+        out.append(MarkerData(MARKER_NS_CLOSING, MARKER_CLOSING_LINE, Marker.LINE_STRIP,
+                              (0.05, 0.0, 0.0), colour, points=np.vstack([line, line[:1]])))
     if tether is not None and chaser is not None:
-        colour = _tension_colours(np.array([tether_tension_n]), tension_scale_n)[0]
-        out.append(Marker(header=header, ns=MARKER_NS_TETHER, id=MARKER_MAIN_TETHER,
-                          type=Marker.LINE_LIST, action=Marker.ADD, pose=identity,
-                          scale=Vector3(x=0.04), color=colour, points=_points(tether)))
-        q = chaser[6:10]
-        out.append(Marker(
-            header=header, ns=MARKER_NS_TETHER, id=MARKER_CHASER, type=Marker.CUBE,
-            action=Marker.ADD,
-            pose=Pose(position=Point(x=float(chaser[0]), y=float(chaser[1]),
-                                     z=float(chaser[2])),
-                      orientation=Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]),
-                                             z=float(q[3]))),
-            scale=Vector3(x=chaser_size_m, y=chaser_size_m, z=chaser_size_m),
-            color=ColorRGBA(r=0.6, g=0.6, b=0.65, a=0.9)))
+        colour = tuple(tension_rgba(np.array([tether_tension_n]), tension_scale_n)[0])
+        out.append(MarkerData(MARKER_NS_TETHER, MARKER_MAIN_TETHER, Marker.LINE_LIST,
+                              (0.04, 0.0, 0.0), colour, points=tether))
+        out.append(MarkerData(MARKER_NS_TETHER, MARKER_CHASER, Marker.CUBE,
+                              (chaser_size_m,) * 3, CHASER_RGBA,
+                              _box_pose(chaser[0:3], chaser[6:10])))
     return out
 
 
+def markers_message(markers: list[MarkerData], time_s: float) -> bytes:
+    """The serialised MarkerArray (type MARKER_ARRAY) of `markers` at `time_s`."""
+    return cdr.marker_array(markers, _stamp(time_s), FRAME_ID)
+
+
+@dataclass
+class BlockMessages:
+    """The blocks' messages of one instant, serialised, and the values they carry."""
+
+    poses: bytes            # geometry_msgs/PoseArray
+    odometry: list[bytes]   # nav_msgs/Odometry, block 1..10
+    state: bytes            # sensor_msgs/JointState
+    speed_mps: np.ndarray   # (10,)
+    towing_n: np.ndarray    # (10,)
+
+
 def block_messages(model: NetModel, x: np.ndarray, v: np.ndarray, tension: np.ndarray,
-                   time_s: float) -> tuple[PoseArray, list[Odometry], JointState]:
+                   time_s: float) -> BlockMessages:
     """Blocks 1..10: poses (PoseArray), full state (Odometry each) and a JointState whose
     position is the distance from the launcher (m), velocity the speed (m/s) and effort
     the towing-tether tension (N)."""
-    header = Header(stamp=stamp(time_s), frame_id=FRAME_ID)
+    when = _stamp(time_s)
     bx, bv = x[model.block_nodes], v[model.block_nodes]
-    towing = towing_tension(model, tension)
-    poses = PoseArray(header=header, poses=[
-        Pose(position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-             orientation=Quaternion(w=1.0)) for p in bx])
-    odoms = []
-    for k, (_p, vel) in enumerate(zip(bx, bv)):
-        odom = Odometry(header=header, child_frame_id=f'block_{k + 1}')
-        odom.pose.pose = poses.poses[k]
-        odom.twist.twist = Twist(linear=Vector3(x=float(vel[0]), y=float(vel[1]),
-                                                z=float(vel[2])))
-        odoms.append(odom)
-    state = JointState(header=header, name=[f'block_{k + 1}' for k in range(len(bx))],
-                       position=[float(d) for d in np.linalg.norm(bx, axis=1)],
-                       velocity=[float(s) for s in np.linalg.norm(bv, axis=1)],
-                       effort=[float(t) for t in towing])
-    return poses, odoms, state
+    poses = np.zeros((len(bx), 7))
+    poses[:, 0:3], poses[:, 6] = bx, 1.0
+    twists = np.zeros((len(bx), 6))
+    twists[:, 0:3] = bv
+    speed, towing = np.linalg.norm(bv, axis=1), towing_tension(model, tension)
+    return BlockMessages(
+        cdr.pose_array(when, FRAME_ID, poses),
+        [cdr.odometry(when, FRAME_ID, name, poses[k], twists[k])
+         for k, name in enumerate(BLOCK_FRAMES[:len(bx)])],
+        cdr.joint_state(when, FRAME_ID, BLOCK_FRAMES[:len(bx)], np.linalg.norm(bx, axis=1),
+                        speed, towing), speed, towing)
 
 
 def towing_tension(model: NetModel, tension: np.ndarray) -> np.ndarray:

@@ -41,6 +41,8 @@ from tethernet_ros.ros import messages as ros_messages
 from tethernet_ros.ros.pacer import Pacer
 from tethernet_ros.ros.params import current_config, declare_all
 
+WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
+
 
 class CaptureNode(Node):
     """ROS wiring around one CaptureRun: publishers, services, parameters, the log."""
@@ -100,6 +102,7 @@ class CaptureNode(Node):
                               tension_scale_n=cfg.node.tension_scale_n)
         self.pacer = Pacer()
         self._last_pub: dict[str, float] = {}
+        self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._publish_all(force=True)
 
     # -- run log --------------------------------------------------------------------------
@@ -127,10 +130,18 @@ class CaptureNode(Node):
         if self.log is None or self.log.closed:
             publisher.publish(msg)
             return
-        data = serialize_message(msg)
+        self._emit_serialised(publisher, serialize_message(msg), ros_messages.type_name(msg))
+
+    def _emit_serialised(self, publisher, data: bytes, type_name: str) -> None:
+        """Publish a serialised message, and log it while a run is recorded."""
+        t0 = time.perf_counter()
         publisher.publish(data)
-        self.log.write(publisher.topic_name, ros_messages.type_name(msg), data,
-                       int(round(self.run.time_s * 1e9)))
+        t1 = time.perf_counter()
+        self._wall['publishing'] += t1 - t0
+        if self.log is not None and not self.log.closed:
+            self.log.write(publisher.topic_name, type_name, data,
+                           int(round(self.run.time_s * 1e9)))
+            self._wall['logging'] += time.perf_counter() - t1
 
     # -- services ---------------------------------------------------------------------------
     def _on_launch(self, request, response):
@@ -204,7 +215,10 @@ class CaptureNode(Node):
             now = time.perf_counter()
             if self.run.running:
                 self._advance(now)
+            t0, sent = time.perf_counter(), self._wall['publishing'] + self._wall['logging']
             self._publish_all(force=False, now=now)
+            self._wall['messages'] += time.perf_counter() - t0 - (
+                self._wall['publishing'] + self._wall['logging'] - sent)
 
     def _advance(self, now: float) -> None:
         run, node_cfg = self.run, self.cfg.node
@@ -214,6 +228,7 @@ class CaptureNode(Node):
             return
         t0 = time.perf_counter()
         taken = run.advance(n_steps)
+        self._wall['solver'] += time.perf_counter() - t0
         if run.state == DIVERGED:
             self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')
         else:
@@ -239,28 +254,29 @@ class CaptureNode(Node):
         if self._due('markers', n.markers_rate_hz, now, force):
             markers = ros_messages.net_markers(
                 s.model, s.x, s.tension, s.boxes if targeted else None,
-                s.tstate if targeted else None, t, n.tension_scale_n)
-            markers.markers += ros_messages.rig_markers(
-                t, n.tension_scale_n, line=s.rig.line_points(s.x),
+                s.tstate if targeted else None, n.tension_scale_n)
+            markers += ros_messages.rig_markers(
+                n.tension_scale_n, line=s.rig.line_points(s.x),
                 line_tension_n=s.rig.line_tension_n, tether=s.rig.tether_ends(s.x),
                 tether_tension_n=s.rig.tether_tension_n,
                 chaser=s.rig.chaser if s.rig.tether is not None else None,
                 chaser_size_m=self.run.cfg.chaser.size_m)
-            self._emit(self.pub_markers, markers)
+            self._emit_serialised(self.pub_markers, ros_messages.markers_message(markers, t),
+                                  ros_messages.MARKER_ARRAY)
             if self.live is not None:
                 tether = s.rig.tether_ends(s.x)
                 self.live.publish(t, s.x, s.tension, s.tstate if targeted else None,
                                   closing_line=s.rig.line_points(s.x),
                                   lines=() if tether is None else (tether,))
         if self._due('blocks', n.blocks_rate_hz, now, force):
-            poses, odoms, state = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
-            self._emit(self.pub_poses, poses)
-            for pub, odom in zip(self.pub_odom, odoms):
-                self._emit(pub, odom)
-            self._emit(self.pub_block_state, state)
+            blocks = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
+            self._emit_serialised(self.pub_poses, blocks.poses, ros_messages.POSE_ARRAY)
+            for pub, odom in zip(self.pub_odom, blocks.odometry):
+                self._emit_serialised(pub, odom, ros_messages.ODOMETRY)
+            self._emit_serialised(self.pub_block_state, blocks.state, ros_messages.JOINT_STATE)
             if self.live is not None:
-                self.live.publish_blocks(t, s.x[s.model.block_nodes], state.velocity,
-                                         state.effort)
+                self.live.publish_blocks(t, s.x[s.model.block_nodes], blocks.speed_mps,
+                                         blocks.towing_n)
         if self._due('metrics', n.metrics_rate_hz, now, force):
             values = run.metrics()
             self._emit(self.pub_metrics, ros_messages.metrics(values, t))
@@ -284,7 +300,8 @@ class CaptureNode(Node):
                   'tick_budget_ms': f'{1e3 / self.cfg.node.step_rate_hz:.3f}',
                   'overruns': pacer.overruns, 'energy_j': f'{energy:.6g}',
                   'dt_s': f'{s.dt_s:.6g}', 'stable_dt_s': f'{s.stable.dt_s:.6g}',
-                  'elements': s.model.n_elements}
+                  'elements': s.model.n_elements,
+                  **{f'wall_{part}_s': f'{spent:.6f}' for part, spent in self._wall.items()}}
         if run.error:
             values['error'] = run.error
         return ros_messages.diagnostics(level, run.state, values, t)

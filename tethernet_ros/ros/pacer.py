@@ -5,7 +5,7 @@ from collections import deque
 
 MAX_TICK_SIM_S = 0.1  # a stalled tick never makes the simulation jump more than this
 WINDOW_S = 2.0        # span of the achieved real-time factor
-FILL_FRACTION = 0.8   # at factor 0, the share of a tick spent stepping
+FILL_FRACTION = 0.9   # at factor 0, the share of a tick spent stepping (the rest: messages)
 FIRST_STEP_S = 1e-5   # at factor 0, the step time assumed before one is measured
 
 

@@ -1,0 +1,162 @@
+"""ROS 2 wire format (CDR, little-endian) of the node's bulky messages, written from numpy
+arrays: the net's markers and the blocks' states.
+
+Building a MarkerArray of rclpy objects costs one Python object per vertex and colour, and
+serialising it walks them again: at the default rates that cost as much as the solver. Here
+the same bytes come from whole arrays (`test/test_cdr.py` checks them against
+rclpy's `serialize_message`, byte for byte). Publishers take the bytes as they are, and the
+run log stores them.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little-endian
+IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # position xyz, orientation xyzw
+
+
+class Writer:
+    """A CDR stream: primitives aligned to their size from the start of the payload."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(ENCAPSULATION)
+
+    def _align(self, size: int) -> None:
+        self.buf += b'\x00' * (-(len(self.buf) - len(ENCAPSULATION)) % size)
+
+    def u32(self, value: int) -> None:
+        """A uint32."""
+        self._align(4)
+        self.buf += struct.pack('<I', value)
+
+    def i32(self, value: int) -> None:
+        """An int32."""
+        self._align(4)
+        self.buf += struct.pack('<i', value)
+
+    def boolean(self, value: bool) -> None:
+        """A bool (one byte)."""
+        self.buf.append(1 if value else 0)
+
+    def string(self, text: str) -> None:
+        """A string: its length with the NUL, the bytes, the NUL."""
+        raw = text.encode()
+        self.u32(len(raw) + 1)
+        self.buf += raw + b'\x00'
+
+    def f64(self, values) -> None:
+        """float64 fields or a fixed array, in order."""
+        self._align(8)
+        self.buf += np.ascontiguousarray(values, '<f8').tobytes()
+
+    def f32(self, values) -> None:
+        """float32 fields or a fixed array, in order."""
+        self._align(4)
+        self.buf += np.ascontiguousarray(values, '<f4').tobytes()
+
+    def f64_sequence(self, values: np.ndarray) -> None:
+        """A sequence of float64 or of structs of float64 (Point: (k, 3), Pose: (k, 7))."""
+        values = np.asarray(values)
+        self.u32(len(values))
+        if len(values):
+            self.f64(values)
+
+    def f32_sequence(self, values: np.ndarray) -> None:
+        """A sequence of float32 structs (ColorRGBA: (k, 4))."""
+        self.u32(len(values))
+        if len(values):
+            self.f32(values)
+
+    def header(self, stamp: tuple[int, int], frame_id: str) -> None:
+        """A std_msgs/Header: stamp (sec, nanosec) and frame id."""
+        self.i32(stamp[0])
+        self.u32(stamp[1])
+        self.string(frame_id)
+
+    def bytes(self) -> bytes:
+        """The serialised message."""
+        return bytes(self.buf)
+
+
+@dataclass
+class MarkerData:
+    """The fields of a visualization_msgs/Marker the node sets (the rest stay empty)."""
+
+    ns: str
+    id: int
+    type: int
+    scale: tuple[float, float, float]
+    color: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    pose: tuple = IDENTITY_POSE                # position xyz, orientation xyzw
+    points: np.ndarray | None = None           # (k, 3) m
+    colors: np.ndarray | None = None           # (k, 4) RGBA in [0, 1], one per point
+    action: int = 0                            # ADD
+
+
+def marker_array(markers: list[MarkerData], stamp: tuple[int, int], frame_id: str) -> bytes:
+    """A visualization_msgs/MarkerArray, every marker with the same header."""
+    w = Writer()
+    w.u32(len(markers))
+    empty = np.zeros((0, 3))
+    for m in markers:
+        w.header(stamp, frame_id)
+        w.string(m.ns)
+        w.i32(m.id)
+        w.i32(m.type)
+        w.i32(m.action)
+        w.f64(m.pose)
+        w.f64(m.scale)
+        w.f32(m.color)
+        w.i32(0)         # lifetime: forever
+        w.u32(0)
+        w.boolean(False)  # frame_locked
+        w.f64_sequence(m.points if m.points is not None else empty)
+        w.f32_sequence(m.colors if m.colors is not None else empty)
+        w.string('')     # texture_resource
+        w.header((0, 0), '')  # texture: sensor_msgs/CompressedImage
+        w.string('')
+        w.u32(0)
+        w.u32(0)         # uv_coordinates
+        w.string('')     # text
+        w.string('')     # mesh_resource
+        w.string('')     # mesh_file: filename, data
+        w.u32(0)
+        w.boolean(False)  # mesh_use_embedded_materials
+    return w.bytes()
+
+
+def pose_array(stamp: tuple[int, int], frame_id: str, poses: np.ndarray) -> bytes:
+    """geometry_msgs/PoseArray of (k, 7) poses (position xyz, orientation xyzw)."""
+    w = Writer()
+    w.header(stamp, frame_id)
+    w.f64_sequence(poses)
+    return w.bytes()
+
+
+def odometry(stamp: tuple[int, int], frame_id: str, child_frame_id: str, pose: np.ndarray,
+             twist: np.ndarray) -> bytes:
+    """nav_msgs/Odometry: pose (7,), twist (6,: linear, angular), zero covariances."""
+    w = Writer()
+    w.header(stamp, frame_id)
+    w.string(child_frame_id)
+    w.f64(pose)
+    w.f64(np.zeros(36))
+    w.f64(twist)
+    w.f64(np.zeros(36))
+    return w.bytes()
+
+
+def joint_state(stamp: tuple[int, int], frame_id: str, names: list[str], position, velocity,
+                effort) -> bytes:
+    """sensor_msgs/JointState."""
+    w = Writer()
+    w.header(stamp, frame_id)
+    w.u32(len(names))
+    for name in names:
+        w.string(name)
+    for values in (position, velocity, effort):
+        w.f64_sequence(np.asarray(values, float))
+    return w.bytes()
