@@ -92,3 +92,31 @@ def test_reference_indices_stay_in_tolerance_with_self_contact(paper_config_path
     for got, ref in zip(stats['shape_preserving_m'], PAPER_BASELINE['shape_preserving_m']):
         assert got['mean'] == pytest.approx(ref, abs=TOLERANCE['shape_preserving_m'])
     assert stats['contact']['candidate_pairs_per_step']['mean'] > 0
+
+
+def test_capture_quality_is_the_share_of_body_points_inside_the_nets_hull():
+    """Against an independent test of the same points (scipy's Delaunay), for nets that
+    enclose all, part or none of the body, and zero for a flat net."""
+    from scipy.spatial import Delaunay
+
+    from tethernet_ros.capture.outcome import CQI_SCALE, capture_quality, rotations
+    from tethernet_ros.physics.target import build_target
+    cfg = load_config(CONFIG_DIR / 'default.yaml')
+    model, target = build_model(cfg, 0), build_target(cfg)
+    tstate = target.state0.copy()
+    centre, half = tstate[0:3] + target.boxes[0, 0:3], target.boxes[0, 3:6]
+    rng = np.random.default_rng(4)
+    lattice = np.array([[a, b, c] for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)])
+    world = tstate[0:3] + (lattice * CQI_SCALE * half + target.boxes[0, 0:3]) @ rotations(
+        tstate[None, 6:10])[0].T
+    seen = set()
+    for shift in (0.0, 0.5, 1.0, 3.0):  # the cloud slides off the body along x
+        x = centre + shift * np.array([2 * half[0], 0, 0]) + rng.uniform(
+            -1.3, 1.3, (model.n_nodes, 3)) * half
+        ours = capture_quality(model, target, x, tstate)
+        net = np.delete(x, model.block_nodes, axis=0)
+        assert ours == np.mean(Delaunay(net).find_simplex(world) >= 0)
+        seen.add(ours)
+    assert 1.0 in seen and 0.0 in seen and len(seen) > 2
+    flat = np.column_stack([rng.uniform(-5, 5, (model.n_nodes, 2)), np.zeros(model.n_nodes)])
+    assert capture_quality(model, target, flat + centre, tstate) == 0.0

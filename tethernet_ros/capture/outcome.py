@@ -35,6 +35,7 @@ CAPTURED, WING_STRIKE, MISSED, NO_WRAP = 'captured', 'wing strike', 'missed', \
     'contact without wrap'
 SECURED, RELEASED = 'secured', 'released'
 CQI_SCALE = 0.8  # capture quality samples the body at this fraction of its half extents
+HULL_TOLERANCE_M = 1e-9  # a sample point this close outside a hull facet counts as inside
 
 
 def rotations(quats: np.ndarray) -> np.ndarray:
@@ -108,17 +109,21 @@ def capture_quality(model: NetModel, target: TargetModel, x: np.ndarray,
                     tstate: np.ndarray) -> float:
     """Capture quality index in [0, 1]: the fraction of 27 sample points of the main body
     (its centre, face centres, edge midpoints and corners at CQI_SCALE of the half extents)
-    inside the convex hull of the net's nodes (blocks excluded)."""
-    from scipy.spatial import Delaunay, QhullError
+    inside the convex hull of the net's nodes (blocks excluded), tested against the hull's
+    facet planes (a Delaunay triangulation gives the same answer, 1000x slower on a net
+    bunched on the body)."""
+    from scipy.spatial import ConvexHull, QhullError
 
     net = np.delete(x, model.block_nodes, axis=0)
     lattice = np.array([[a, b, c] for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)])
     body = lattice * CQI_SCALE * target.boxes[0, 3:6] + target.boxes[0, 0:3]
     world = tstate[0:3] + body @ rotations(tstate[None, 6:10])[0].T
     try:
-        return float(np.mean(Delaunay(net).find_simplex(world) >= 0))
+        planes = ConvexHull(net).equations  # outward normals n and offsets d: n.x + d <= 0
     except QhullError:  # a flat or collapsed net encloses nothing
         return 0.0
+    inside = np.all(world @ planes[:, :3].T + planes[:, 3] <= HULL_TOLERANCE_M, axis=1)
+    return float(np.mean(inside))
 
 
 def outcome_fields(target: TargetModel, events: np.ndarray, wrap_time_s: float | None,

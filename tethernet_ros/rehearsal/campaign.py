@@ -27,6 +27,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -216,10 +217,16 @@ def draw(spec: CampaignSpec, index: int) -> dict:
             'overrides': overrides, 'blocks': blocks}
 
 
+@lru_cache(maxsize=4)
+def _nominal(config_yaml: str) -> Config:
+    """The campaign's mission, parsed once per worker process (Config is immutable)."""
+    return load_config(text=config_yaml)
+
+
 def run_one(config_yaml: str, params: dict) -> dict:
     """One campaign run (picklable: runs on a Dask worker). Returns its result row."""
     from tethernet_ros.capture.simulation import simulate
-    cfg = load_config(text=config_yaml).replace(**params['overrides'])
+    cfg = _nominal(config_yaml).replace(**params['overrides'])
     blocks = params['blocks']
     result = simulate(cfg, seed=params['stowed_seed'],
                       block_mass_kg=blocks.get('launch.block_mass_kg'),
