@@ -113,3 +113,25 @@ def test_the_result_does_not_change_with_the_run_length_and_the_spin_is_taken_ou
     assert outcome['result'] == run10.outcome()['result'] == 'secured'
     assert outcome['closed_s'] == run10.outcome()['closed_s']
     assert outcome['spin_after_deg_s'] <= 0.5 * outcome['spin_before_deg_s']
+
+
+def test_a_net_that_loses_the_body_after_the_wrap_is_released():
+    """Closing off; once wrapped, the body is moved out of the net (as if it had slipped out):
+    the run reports `released` capture.release_s after the last contact, not `captured`."""
+    from tethernet_ros.capture.run import RELEASED
+    cfg = load_config(MISSION, ['closing.enabled=false', 'tether.enabled=false',
+                                'target.wings_enabled=false', 'solver.duration_s=6'])
+    run = CaptureRun(cfg)
+    run.launch()
+    while run.wrap_time_s is None:
+        run.advance(run.stride)
+    assert run.state == 'captured'
+    s = run.solver
+    s.tstate[0:3] += np.array([0.0, 30.0, 0.0])  # 30 m aside: no tether can touch it
+    while not run.finished:
+        run.advance(run.stride)
+    outcome = run.outcome()
+    assert outcome['result'] == RELEASED == run.state
+    last = s.events[E_LAST_BODY]
+    assert outcome['released_s'] == pytest.approx(last + cfg.capture.release_s,
+                                                  abs=2 * cfg.solver.record_interval_s)
