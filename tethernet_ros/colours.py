@@ -6,6 +6,8 @@ import numpy as np
 
 SLACK_RGBA = (0.6, 0.6, 0.6, 0.6)
 BLOCK_RGBA = (1.0, 0.55, 0.0, 1.0)
+NODE_RGBA = (0.1, 0.4, 0.9, 1.0)
+CHASER_RGBA = (0.6, 0.6, 0.65, 0.9)
 BODY_RGBA = (0.75, 0.75, 0.7, 0.9)
 WING_RGBA = (0.2, 0.3, 0.8, 0.8)
 CLOSING_RGBA = (0.85, 0.15, 0.15, 1.0)  # the closing line where it is drawn in one colour

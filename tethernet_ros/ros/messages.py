@@ -14,7 +14,14 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 
 from tethernet_ros.capture.outcome import rotations
-from tethernet_ros.colours import BLOCK_RGBA, BODY_RGBA, WING_RGBA, tension_rgba
+from tethernet_ros.colours import (
+    BLOCK_RGBA,
+    BODY_RGBA,
+    CHASER_RGBA,
+    NODE_RGBA,
+    WING_RGBA,
+    tension_rgba,
+)
 from tethernet_ros.interface import (
     FRAME_ID,
     MARKER_BLOCKS,
@@ -40,8 +47,6 @@ MARKER_ARRAY, POSE_ARRAY, ODOMETRY, JOINT_STATE = (
     'visualization_msgs/msg/MarkerArray', 'geometry_msgs/msg/PoseArray', 'nav_msgs/msg/Odometry',
     'sensor_msgs/msg/JointState')
 BLOCK_FRAMES = [f'block_{k + 1}' for k in range(N_BLOCKS)]  # child frames and joint names
-NODE_RGBA = (0.1, 0.4, 0.9, 1.0)
-CHASER_RGBA = (0.6, 0.6, 0.65, 0.9)
 
 
 def type_name(msg) -> str:
