@@ -30,6 +30,12 @@ from tethernet_ros.physics.model import NetModel, tether_properties
 # stats layout (float64 array, accumulated)
 S_REBUILDS, S_CANDIDATES, S_ACTIVE, S_STEPS, S_MAX_PENETRATION = 0, 1, 2, 3, 4
 N_STATS = 5
+# frame layout (float64[N_FRAME]): the build's reference frame, a rigid motion
+FRAME_VELOCITY, FRAME_SPIN, FRAME_ORIGIN = 0, 3, 6
+N_FRAME = 9
+# bounds layout (float64[N_BOUNDS]): written by needs_rebuild (B_LIVE: by the build)
+B_FACTOR, B_SPIN_REACH, B_LIVE = 0, 1, 2
+N_BOUNDS = 3
 ITERATIONS = 4   # sequential-impulse passes over the contacts of a step
 PUSHOUT = 0.2    # fraction of an existing penetration removed per step
 
@@ -76,21 +82,48 @@ def closest_params(a, b, c, d):
 
 
 @njit(cache=True, boundscheck=False)
-def node_budgets(state, contact):
-    """Per-node inflation skin + |v - u| horizon_s (m), u the reference frame's velocity.
+def node_budgets(state, contact, body, body_on):
+    """Choose the build's reference frame; per-node inflation skin + |v - u(x)| horizon_s (m).
 
-    u is the component-wise median node velocity: at launch the net is at rest and only the
-    blocks fly; later most of the net moves together. Writes u into the contact's
-    frame_velocity and budget, and resets the frame's elapsed time.
+    The frame is a rigid motion at constant velocity, u(x) = V + w x (x - c): either the
+    translation at the component-wise median node velocity (w = 0; at launch the net is at
+    rest and only the blocks fly, later most of the net moves together), or, if `body_on`,
+    the motion of a rigid body at this instant, `body` (N_FRAME,) in the frame layout (the
+    target: the net wrapped on a spinning body turns with it), whichever gives the smaller
+    sum of node speeds relative to it.
+    Distances are the same in any rigid frame, so gaps can be bounded from displacements in
+    it. Writes the frame (FRAME_* slots) and budget, and resets the frame's elapsed time.
     """
-    v, frame, budget = state.v, contact.frame_velocity, contact.budget
+    x, v, frame, budget = state.x, state.v, contact.frame, contact.budget
     skin, horizon_s = contact.skin_m, contact.horizon_s
+    n = v.shape[0]
+    frame[:] = 0.0
     for k in range(3):
-        frame[k] = np.median(v[:, k])
+        frame[FRAME_VELOCITY + k] = np.median(v[:, k])
+    if body_on:
+        u0, u1, u2 = frame[0], frame[1], frame[2]
+        vt = body[FRAME_VELOCITY:FRAME_VELOCITY + 3]
+        w = body[FRAME_SPIN:FRAME_SPIN + 3]
+        c = body[FRAME_ORIGIN:FRAME_ORIGIN + 3]
+        moving = 0.0
+        turning = 0.0
+        for i in range(n):
+            moving += math.sqrt((v[i, 0] - u0) ** 2 + (v[i, 1] - u1) ** 2 + (v[i, 2] - u2) ** 2)
+            r0, r1, r2 = x[i, 0] - c[0], x[i, 1] - c[1], x[i, 2] - c[2]
+            turning += math.sqrt((v[i, 0] - vt[0] - w[1] * r2 + w[2] * r1) ** 2
+                                 + (v[i, 1] - vt[1] - w[2] * r0 + w[0] * r2) ** 2
+                                 + (v[i, 2] - vt[2] - w[0] * r1 + w[1] * r0) ** 2)
+        if turning < moving:
+            frame[:] = body
     contact.frame_elapsed_s = 0.0
-    for i in range(v.shape[0]):
-        rel = math.sqrt((v[i, 0] - frame[0]) ** 2 + (v[i, 1] - frame[1]) ** 2
-                        + (v[i, 2] - frame[2]) ** 2)
+    u0, u1, u2 = frame[FRAME_VELOCITY], frame[FRAME_VELOCITY + 1], frame[FRAME_VELOCITY + 2]
+    w0, w1, w2 = frame[FRAME_SPIN], frame[FRAME_SPIN + 1], frame[FRAME_SPIN + 2]
+    o0, o1, o2 = frame[FRAME_ORIGIN], frame[FRAME_ORIGIN + 1], frame[FRAME_ORIGIN + 2]
+    for i in range(n):
+        r0, r1, r2 = x[i, 0] - o0, x[i, 1] - o1, x[i, 2] - o2
+        rel = math.sqrt((v[i, 0] - u0 - w1 * r2 + w2 * r1) ** 2
+                        + (v[i, 1] - u1 - w2 * r0 + w0 * r2) ** 2
+                        + (v[i, 2] - u2 - w0 * r1 + w1 * r0) ** 2)
         budget[i] = skin + rel * horizon_s
 
 
@@ -186,45 +219,126 @@ def build_pairs(net, state, budget):
             pairs[count, 1] = max(ea, eb)
             gaps[count] = math.sqrt(dist_sq) - radius[ea] - radius[eb]
             count += 1
-    # deterministic: a stable sort of the same input
-    return pairs[:count].copy(), gaps[:count].copy()
+    # in element order, whatever the sweep's: the impulses are relaxed in this order, so the
+    # result does not depend on when the list was built or how much it was inflated
+    key = pairs[:count, 0] * elem_i.shape[0] + pairs[:count, 1]
+    rank = np.argsort(key)
+    return pairs[rank], gaps[rank]
 
 
 @njit(cache=True, boundscheck=False)
-def needs_rebuild(state, contact, dt):
-    """True if a node, measured in the frame of the last build, may outrun its budget within
-    the next step. Two nodes then cannot have closed in on each other by more than the sum
-    of their budgets, so every pair outside the list stays apart. Writes each node's
-    displacement in that frame, plus one step, into the contact's `moved` (m)."""
-    x, v = state.x, state.v
-    x_build, frame = contact.x_build, contact.frame_velocity
-    budget, moved, elapsed = contact.budget, contact.moved, contact.frame_elapsed_s
-    ox, oy, oz = frame[0] * elapsed, frame[1] * elapsed, frame[2] * elapsed
-    rebuild = False
+def update_list(net, state, contact, body, body_on, dt):
+    """Rebuild the candidate list if `needs_rebuild` says so (`node_budgets` for the frame
+    and the budgets, `build_pairs`); `moved` and `step` then hold this step's values."""
+    if not needs_rebuild(net, state, contact, dt):
+        return
+    node_budgets(state, contact, body, body_on)
+    contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
+    contact.x_build[:, :] = state.x
+    contact.bounds[B_LIVE] = np.sum(~state.folded)
+    needs_rebuild(net, state, contact, dt)
+    contact.stats[S_REBUILDS] += 1
+
+
+@njit(cache=True, boundscheck=False)
+def needs_rebuild(net, state, contact, dt):
+    """True if the candidate list may miss a contact of this step (see `self_contact`).
+
+    Writes each node's displacement since the build, in the build's frame, into the
+    contact's `moved` and a bound on its displacement in this step, in that frame, into its
+    `step` (m). After tau of the frame's elapsed time a node at x is at
+    y = R(-w tau) (x - c - u tau) in the frame (c its origin at the build); in the step it
+    moves in the frame by at most dt |v - u - w x z| + (w dt)^2 / 2 (|z| + dt |v - u|)
+    + dt^2 |w| |v - u|, z = x - c - u tau (the first term alone without spin), and the
+    first term bounds dt |v - u(x)|, u(x) the frame's velocity at x.
+
+    Two nodes i, j then approach at most at |v_i - u(x_i)| + |v_j - u(x_j)| + |w| |x_i - x_j|,
+    so a pair's `closing_reach` is at most k (step_i + step_j) + spin_reach, k = 2 / (1 - s),
+    spin_reach = s L / (1 - s), s = 2 dt |w|, L twice the longest element and radius (the
+    nodes of a pair within its reach are at most that plus the reach apart); both go into
+    the contact's `bounds`. Rebuild when a live element's larger displacement plus k times
+    its larger step plus half the spin reach exceeds its inflation (the larger budget of its
+    nodes), or when an element has unfolded since the build (folded ones are not listed):
+    an unlisted pair, further apart than the sum of its elements' inflations at the build,
+    is then further apart than its closing_reach.
+    """
+    x, v, x_build, frame = state.x, state.v, contact.x_build, contact.frame
+    budget, moved, steps = contact.budget, contact.moved, contact.step
+    bounds, tau = contact.bounds, contact.frame_elapsed_s
+    elem_i, elem_j, folded = net.elem_i, net.elem_j, state.folded
+    u0, u1, u2 = frame[FRAME_VELOCITY], frame[FRAME_VELOCITY + 1], frame[FRAME_VELOCITY + 2]
+    w0, w1, w2 = frame[FRAME_SPIN], frame[FRAME_SPIN + 1], frame[FRAME_SPIN + 2]
+    o0, o1, o2 = frame[FRAME_ORIGIN], frame[FRAME_ORIGIN + 1], frame[FRAME_ORIGIN + 2]
+    p0, p1, p2 = o0 + u0 * tau, o1 + u1 * tau, o2 + u2 * tau
+    spin = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    # R(-w tau) z = z cos(phi) - (k x z) sin(phi) + k (k . z) (1 - cos(phi)), k = w / |w|
+    phi = spin * tau
+    cos_phi, sin_phi = math.cos(phi), math.sin(phi)
+    k0, k1, k2 = (w0 / spin, w1 / spin, w2 / spin) if spin > 0.0 else (0.0, 0.0, 0.0)
+    turn = 0.5 * (spin * dt) ** 2
+    spin_reach = 0.0
+    s = 2.0 * dt * spin
+    if spin > 0.0:
+        longest_sq = 0.0
+        for e in range(elem_i.shape[0]):
+            i = elem_i[e]
+            j = elem_j[e]
+            longest_sq = max(longest_sq, (x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                             + (x[j, 2] - x[i, 2]) ** 2)
+        spin_reach = s * 2.0 * (math.sqrt(longest_sq) + np.max(net.elem_radius)) / (1.0 - s)
+    factor = 2.0 / (1.0 - s)
+    bounds[B_FACTOR] = factor
+    bounds[B_SPIN_REACH] = spin_reach
     for i in range(x.shape[0]):
-        d = math.sqrt((x[i, 0] - x_build[i, 0] - ox) ** 2
-                      + (x[i, 1] - x_build[i, 1] - oy) ** 2
-                      + (x[i, 2] - x_build[i, 2] - oz) ** 2)
-        step = dt * math.sqrt((v[i, 0] - frame[0]) ** 2 + (v[i, 1] - frame[1]) ** 2
-                              + (v[i, 2] - frame[2]) ** 2)
-        moved[i] = d + step
-        if d + 2.0 * step > budget[i]:
+        z0, z1, z2 = x[i, 0] - p0, x[i, 1] - p1, x[i, 2] - p2
+        if spin > 0.0:
+            kz = k0 * z0 + k1 * z1 + k2 * z2
+            y0 = z0 * cos_phi - (k1 * z2 - k2 * z1) * sin_phi + k0 * kz * (1.0 - cos_phi)
+            y1 = z1 * cos_phi - (k2 * z0 - k0 * z2) * sin_phi + k1 * kz * (1.0 - cos_phi)
+            y2 = z2 * cos_phi - (k0 * z1 - k1 * z0) * sin_phi + k2 * kz * (1.0 - cos_phi)
+        else:
+            y0, y1, y2 = z0, z1, z2
+        d = math.sqrt((y0 - x_build[i, 0] + o0) ** 2 + (y1 - x_build[i, 1] + o1) ** 2
+                      + (y2 - x_build[i, 2] + o2) ** 2)
+        a0, a1, a2 = v[i, 0] - u0, v[i, 1] - u1, v[i, 2] - u2
+        step = dt * math.sqrt((a0 - w1 * z2 + w2 * z1) ** 2 + (a1 - w2 * z0 + w0 * z2) ** 2
+                              + (a2 - w0 * z1 + w1 * z0) ** 2)
+        if spin > 0.0:
+            drift = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+            step += (turn * (math.sqrt(z0 * z0 + z1 * z1 + z2 * z2) + dt * drift)
+                     + dt * dt * spin * drift)
+        moved[i] = d
+        steps[i] = step
+    live = 0
+    rebuild = False
+    for e in range(elem_i.shape[0]):
+        if folded[e]:
+            continue
+        live += 1
+        i = elem_i[e]
+        j = elem_j[e]
+        if (max(moved[i], moved[j]) + factor * max(steps[i], steps[j]) + 0.5 * spin_reach
+                > max(budget[i], budget[j])):
             rebuild = True
-    return rebuild
+    return rebuild or live != bounds[B_LIVE]
 
 
 @njit(cache=True, boundscheck=False)
 def self_contact(net, state, contact, dt):
-    """Apply speculative normal and friction impulses to v (n, 3) for every candidate pair.
+    """Apply speculative normal and friction impulses to v (n, 3) for every contact.
 
-    `moved` (from `needs_rebuild`) bounds how far each node has gone since the build plus
-    how far it goes in this step, in the build's frame: a pair whose build-time gap exceeds
-    what its two segments can have closed is skipped without computing its closest points.
-
-    Run after the velocity update and before the position update. The contacts found in a
-    first pass over the candidates are then relaxed together (sequential impulses with
+    The contacts of a step are the non-adjacent element pairs whose surface gap is at most
+    `closing_reach`, twice what the pair closes in one step at its nodes' relative speeds
+    (penetrating pairs included): a set that depends on the state only, not on the broad
+    phase. They are relaxed together, in element-pair order (sequential impulses with
     accumulated, clamped normal impulses: ITERATIONS passes) so that a node touching several
-    tethers ends the step approaching none of them. Deterministic order.
+    tethers ends the step approaching none of them.
+
+    Broad phase: a candidate's gap now is at least its build-time gap less the larger
+    `moved` of each of its elements, and its closing_reach at most `bounds`' factor times
+    the sum of their larger `step` plus the spin reach (`needs_rebuild`): a candidate whose
+    build-time gap exceeds the sum is skipped without computing its closest points. Pairs
+    off the list are further apart still (`needs_rebuild`).
     """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j, radius = net.inv_mass, net.elem_i, net.elem_j, net.elem_radius
@@ -236,6 +350,7 @@ def self_contact(net, state, contact, dt):
     acc = np.zeros(n_pairs)        # accumulated normal impulse
     count = 0
     worst = 0.0
+    steps, factor, spin_reach = contact.step, contact.bounds[B_FACTOR], contact.bounds[B_SPIN_REACH]
     for p in range(n_pairs):
         e1 = pairs[p, 0]
         e2 = pairs[p, 1]
@@ -243,7 +358,9 @@ def self_contact(net, state, contact, dt):
         b = elem_j[e1]
         c = elem_i[e2]
         d = elem_j[e2]
-        reach_step = max(moved[a], moved[b]) + max(moved[c], moved[d])
+        # the build gap less what it can have closed, against the largest closing_reach
+        reach_step = (max(moved[a], moved[b]) + max(moved[c], moved[d]) + factor
+                      * (max(steps[a], steps[b]) + max(steps[c], steps[d])) + spin_reach)
         if gaps[p] > reach_step:
             continue
         # cheap reject: bounding spheres of the two segments, with that approach
@@ -263,7 +380,7 @@ def self_contact(net, state, contact, dt):
         nz = (1 - s) * x[a, 2] + s * x[b, 2] - (1 - u) * x[c, 2] - u * x[d, 2]
         dist = math.sqrt(nx * nx + ny * ny + nz * nz)
         gap = dist - radius[e1] - radius[e2]
-        if gap > reach_step or dist < 1e-15:
+        if dist < 1e-15 or gap > 0.0 and gap > closing_reach(v, a, b, c, d, dt):
             continue
         if -gap > worst:
             worst = -gap
@@ -287,6 +404,18 @@ def self_contact(net, state, contact, dt):
     stats[S_ACTIVE] += active
     if worst > stats[S_MAX_PENETRATION]:
         stats[S_MAX_PENETRATION] = worst
+
+
+@njit(cache=True, boundscheck=False)
+def closing_reach(v, a, b, c, d, dt):
+    """2 dt max |v_i - v_j|, i in (a, b), j in (c, d): twice what segments a-b and c-d can
+    close in one step at their nodes' velocities (m)."""
+    top = 0.0
+    for i in (a, b):
+        for j in (c, d):
+            top = max(top, (v[i, 0] - v[j, 0]) ** 2 + (v[i, 1] - v[j, 1]) ** 2
+                      + (v[i, 2] - v[j, 2]) ** 2)
+    return 2.0 * dt * math.sqrt(top)
 
 
 @njit(cache=True, boundscheck=False)

@@ -12,13 +12,12 @@ from numba import njit
 
 from tethernet_ros.physics.closing import line_forces, reel_in
 from tethernet_ros.physics.contact import (
+    N_BOUNDS,
+    N_FRAME,
     N_STATS,
-    S_REBUILDS,
     S_STEPS,
-    build_pairs,
-    needs_rebuild,
-    node_budgets,
     self_contact,
+    update_list,
 )
 from tethernet_ros.physics.rigging import (
     L_ACTIVE,
@@ -43,6 +42,7 @@ from tethernet_ros.physics.target import (
     N_TPARAMS,
     STATE_SIZE,
     integrate_target,
+    rigid_motion,
     target_contact,
     target_state,
 )
@@ -174,6 +174,7 @@ def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_
     self-contact impulses (if `self_on`; rebuilding the candidate list when needed), target
     contact impulses (if `target_on`), position update, target update. `time_s` is the time
     at entry. Returns False if the state is no longer finite."""
+    body = np.zeros(N_FRAME)  # the target's motion, for the self-contact frame
     for step in range(n_steps):
         truss_forces(net, state, dt)
         if rig.line_on and rig.line_state[L_ACTIVE] > 0.0:
@@ -185,12 +186,9 @@ def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_
             if rig.thrust[0] > 0.0:
                 thrust_step(rig.chaser, rig.thrust[1:4], rig.thrust[0], dt)
         if self_on:
-            if needs_rebuild(state, contact, dt):
-                node_budgets(state, contact)
-                contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
-                contact.x_build[:, :] = state.x
-                needs_rebuild(state, contact, dt)  # moved = this step
-                contact.stats[S_REBUILDS] += 1
+            if target_on:
+                rigid_motion(target, body)
+            update_list(net, state, contact, body, target_on, dt)
             self_contact(net, state, contact, dt)
             contact.stats[S_STEPS] += 1
         if target_on:
@@ -264,8 +262,9 @@ def warm_up() -> None:
                      folded=np.ones(1, np.bool_))
     advance(net, state, 1e-3, 1)
     contact = ContactState(pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0),
-                           x_build=x.copy(), frame_velocity=np.zeros(3), frame_elapsed_s=0.0,
-                           budget=np.zeros(2), moved=np.zeros(2), friction=0.2, skin_m=0.01,
+                           x_build=x.copy(), frame=np.zeros(N_FRAME), frame_elapsed_s=0.0,
+                           budget=np.zeros(2), moved=np.zeros(2), step=np.zeros(2),
+                           bounds=np.zeros(N_BOUNDS), friction=0.2, skin_m=0.01,
                            horizon_s=0.01, stats=np.zeros(N_STATS))
     tstate = np.zeros(STATE_SIZE)
     views = target_state(tstate)

@@ -9,6 +9,8 @@ from tethernet_ros.config import Config
 from tethernet_ros.errors import DivergenceError, ModelError
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.contact import (
+    N_BOUNDS,
+    N_FRAME,
     N_STATS,
     S_ACTIVE,
     S_CANDIDATES,
@@ -93,8 +95,9 @@ class Solver:
         n = self.model.n_nodes
         self._contact = ContactState(
             pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0), x_build=self.x.copy(),
-            frame_velocity=np.zeros(3), frame_elapsed_s=0.0, budget=np.zeros(n),
-            moved=np.zeros(n), friction=c.friction, skin_m=c.skin_m, horizon_s=c.horizon_s,
+            frame=np.zeros(N_FRAME), frame_elapsed_s=0.0, budget=np.zeros(n),
+            moved=np.zeros(n), step=np.zeros(n), bounds=np.zeros(N_BOUNDS),
+            friction=c.friction, skin_m=c.skin_m, horizon_s=c.horizon_s,
             stats=self.contact_stats)
         self.target: TargetModel | None = build_target(cfg) if cfg.target.enabled else None
         if self.target is not None:

@@ -134,11 +134,27 @@ def inverse_inertia_world(r, tparams):
 @njit(cache=True, boundscheck=False)
 def angular_velocity(inv_i, angular_momentum):
     """Omega = I^-1 L (rad/s), with the world-frame inverse inertia."""
+    return _angular_velocity_into(inv_i, angular_momentum, np.empty(3))
+
+
+@njit(cache=True, boundscheck=False)
+def _angular_velocity_into(inv_i, angular_momentum, out):
+    """`angular_velocity` written into `out` (3,) and returned: no allocation per impulse."""
     lx, ly, lz = angular_momentum[0], angular_momentum[1], angular_momentum[2]
-    w = np.empty(3)
     for i in range(3):
-        w[i] = inv_i[i, 0] * lx + inv_i[i, 1] * ly + inv_i[i, 2] * lz
-    return w
+        out[i] = inv_i[i, 0] * lx + inv_i[i, 1] * ly + inv_i[i, 2] * lz
+    return out
+
+
+@njit(cache=True, boundscheck=False)
+def rigid_motion(target, out):
+    """The body's motion now into `out` (9,): velocity (3), angular velocity (3), centre
+    (3): the layout of contact.FRAME_*."""
+    out[0:3] = target.velocity
+    w = angular_velocity(inverse_inertia_world(rotation(target.quaternion), target.params),
+                         target.angular_momentum)
+    out[3:6] = w
+    out[6:9] = target.position
 
 
 def spin_rate_deg_s(state: np.ndarray, params: np.ndarray) -> float:
@@ -176,16 +192,18 @@ def integrate_target(target, dt):
 
 
 @njit(cache=True, boundscheck=False)
-def _impulse(v, inv_mass, tether, contact, target, inv_i, w_vec, dt):
+def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     """One speculative contact between a tether point and the target; returns j_n (N s).
 
-    tether: (nodes, weights, count), the point's first `count` nodes and their barycentric
-    weights; contact: (point, normal, gap, relative velocity), 3-tuples but the gap (m).
-    Updates v, the target's velocity and angular momentum, and its angular velocity w_vec.
+    The tether point: its first `count` nodes and their barycentric weights. contact:
+    (point, normal, gap, relative velocity), 3-tuples but the gap (m). body: the target's
+    (centre, velocity, angular momentum, params, world inverse inertia, angular velocity),
+    built once per step (arrays from the structref or fresh per impulse would cost reference
+    counting or an allocation on every impulse). Updates v and the target's velocity,
+    angular momentum and angular velocity.
     """
-    nodes, weights, count = tether
+    centre, velocity, momentum, tparams, inv_i, w_vec = body
     (px, py, pz), (nx, ny, nz), gap, (rvx, rvy, rvz) = contact
-    centre, tparams = target.position, target.params
     vn = rvx * nx + rvy * ny + rvz * nz
     if gap + dt * vn >= 0.0:
         return 0.0
@@ -218,22 +236,30 @@ def _impulse(v, inv_mass, tether, contact, target, inv_i, w_vec, dt):
         v[i, 1] += f * jy
         v[i, 2] += f * jz
     m = tparams[T_MASS]
-    velocity, momentum = target.velocity, target.angular_momentum
     velocity[0] -= jx / m
     velocity[1] -= jy / m
     velocity[2] -= jz / m
     momentum[0] -= ry * jz - rz * jy
     momentum[1] -= rz * jx - rx * jz
     momentum[2] -= rx * jy - ry * jx
-    w_new = angular_velocity(inv_i, momentum)
-    w_vec[0], w_vec[1], w_vec[2] = w_new[0], w_new[1], w_new[2]
+    _angular_velocity_into(inv_i, momentum, w_vec)
     return jn
 
 
 @njit(cache=True, boundscheck=False)
 def target_contact(net, state, target, dt, time_s):
     """Tether nodes vs box faces and tether segments vs box edges: impulses on the net's
-    velocities and the target's state; contact events recorded at `time_s`."""
+    velocities and the target's state; contact events recorded at `time_s`.
+
+    Culling (docs/model.md, contact): `margin` bounds how much closer any tether point and
+    box point can get within the step. Each node is taken into each box's frame once; a node
+    is tested against the faces only if it is within its radius plus the margin of the box,
+    a segment against an edge only if its box-frame bounding box, grown by its radius plus
+    the margin, contains the edge's line in the two axes across the edge and overlaps its
+    span along it (a point of the segment that near the edge lies in that box). Both tests
+    are conservative, so the contacts, their order and the impulses are those of testing
+    every node and segment.
+    """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j = net.inv_mass, net.elem_i, net.elem_j
     elem_radius, node_radius = net.elem_radius, net.node_radius
@@ -242,7 +268,8 @@ def target_contact(net, state, target, dt, time_s):
     c0, c1, c2 = centre[0], centre[1], centre[2]
     r = rotation(target.quaternion)
     inv_i = inverse_inertia_world(r, tparams)
-    w_vec = angular_velocity(inv_i, target.angular_momentum)
+    w_vec = _angular_velocity_into(inv_i, target.angular_momentum, np.empty(3))
+    body = (centre, velocity, target.angular_momentum, tparams, inv_i, w_vec)  # for _impulse
     n = x.shape[0]
     # how much closer any tether point and box point can get within this step
     spin = math.sqrt(w_vec[0] ** 2 + w_vec[1] ** 2 + w_vec[2] ** 2) * tparams[T_BOUND]
@@ -251,12 +278,12 @@ def target_contact(net, state, target, dt, time_s):
         top = max(top, (v[i, 0] - velocity[0]) ** 2 + (v[i, 1] - velocity[1]) ** 2
                   + (v[i, 2] - velocity[2]) ** 2)
     margin = 2.0 * dt * (math.sqrt(top) + spin) + 2.0 * np.max(node_radius) + 1e-3
-    far = tparams[T_BOUND] + margin + 2.0 * np.max(elem_radius)
-    dist_c = np.empty(n)
+    far = tparams[T_BOUND] + margin + 2.0 * np.max(elem_radius) + 2.0
     any_near = False
     for i in range(n):
-        dist_c[i] = math.sqrt((x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2)
-        any_near |= dist_c[i] < far + 2.0
+        if (x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2 < far * far:
+            any_near = True
+            break
     if not any_near:
         return
     nodes = np.empty(2, np.int64)
@@ -275,40 +302,45 @@ def target_contact(net, state, target, dt, time_s):
             for a in range(3):
                 corners[b, k, a] = (centre[a] + r[a, 0] * loc0 + r[a, 1] * loc1
                                     + r[a, 2] * loc2)
-    dist_b = np.empty(n)
+    local = np.empty((n, 3))   # the nodes in the current box's frame, from its centre
+    p = np.empty(3)
+    q = np.empty(3)
+    ln = np.empty(3)
     reach = margin
+    slack = 1e-9  # m, for the rounding of the box-frame coordinates in the culls
     for b in range(nb):
         kind = boxes[b, B_KIND]
-        bc0 = 0.5 * (corners[b, 0, 0] + corners[b, 7, 0])
-        bc1 = 0.5 * (corners[b, 0, 1] + corners[b, 7, 1])
-        bc2 = 0.5 * (corners[b, 0, 2] + corners[b, 7, 2])
-        rho = math.sqrt(boxes[b, B_HALF] ** 2 + boxes[b, B_HALF + 1] ** 2
-                        + boxes[b, B_HALF + 2] ** 2) + margin
+        hb0, hb1, hb2 = boxes[b, B_HALF], boxes[b, B_HALF + 1], boxes[b, B_HALF + 2]
         for i in range(n):
-            dist_b[i] = math.sqrt((x[i, 0] - bc0) ** 2 + (x[i, 1] - bc1) ** 2
-                                  + (x[i, 2] - bc2) ** 2)
+            d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
+            for a in range(3):
+                local[i, a] = (r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2
+                               - boxes[b, B_CENTRE + a])
         # nodes against faces
         for i in range(n):
-            if dist_b[i] > rho or inv_mass[i] == 0.0:
+            if inv_mass[i] == 0.0:
+                continue
+            o0 = max(abs(local[i, 0]) - hb0, 0.0)
+            o1 = max(abs(local[i, 1]) - hb1, 0.0)
+            o2 = max(abs(local[i, 2]) - hb2, 0.0)
+            lim = reach + node_radius[i] + slack
+            if o0 * o0 + o1 * o1 + o2 * o2 > lim * lim:
                 continue
             d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
-            p = np.empty(3)
-            for a in range(3):
-                p[a] = r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2 - boxes[b, B_CENTRE + a]
             inside = True
-            q = np.empty(3)
             for a in range(3):
+                p[a] = local[i, a]
                 h = boxes[b, B_HALF + a]
                 q[a] = min(max(p[a], -h), h)
                 if abs(p[a]) > h:
                     inside = False
-            ln = np.zeros(3)
             if inside:
                 best, face = 1e300, 0
                 for a in range(3):
                     depth = boxes[b, B_HALF + a] - abs(p[a])
                     if depth < best:
                         best, face = depth, a
+                ln[:] = 0.0
                 ln[face] = 1.0 if p[face] >= 0.0 else -1.0
                 dist = -best
             else:
@@ -327,7 +359,7 @@ def target_contact(net, state, target, dt, time_s):
             weights[0] = 1.0
             hit = (point(x, i), (nx, ny, nz), dist - node_radius[i],
                    (v[i, 0] - bvx, v[i, 1] - bvy, v[i, 2] - bvz))
-            jn = _impulse(v, inv_mass, (nodes, weights, 1), hit, target, inv_i, w_vec, dt)
+            jn = _impulse(v, inv_mass, nodes, weights, 1, hit, body, dt)
             if jn > 0.0:
                 total_jn += jn
                 _note_contact(events, kind, time_s, point(x, i))
@@ -336,13 +368,32 @@ def target_contact(net, state, target, dt, time_s):
         for e in range(elem_i.shape[0]):
             i = elem_i[e]
             j = elem_j[e]
-            seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
-                            + (x[j, 2] - x[i, 2]) ** 2)
-            if min(dist_b[i], dist_b[j]) > rho + seg:
+            lim = reach + elem_radius[e] + slack
+            lo0 = min(local[i, 0], local[j, 0]) - lim
+            hi0 = max(local[i, 0], local[j, 0]) + lim
+            lo1 = min(local[i, 1], local[j, 1]) - lim
+            hi1 = max(local[i, 1], local[j, 1]) + lim
+            lo2 = min(local[i, 2], local[j, 2]) - lim
+            hi2 = max(local[i, 2], local[j, 2]) + lim
+            if (lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2
+                    or hi2 < -hb2):
                 continue
             for k in range(12):
                 ca = EDGES[k, 0]
                 cb = EDGES[k, 1]
+                # the edge's line across its two fixed axes, its span along the third
+                e0 = hb0 if ca & 1 else -hb0
+                e1 = hb1 if ca & 2 else -hb1
+                e2 = hb2 if ca & 4 else -hb2
+                varying = ca ^ cb
+                if varying != 1 and (e0 < lo0 or e0 > hi0):
+                    continue
+                if varying != 2 and (e1 < lo1 or e1 > hi1):
+                    continue
+                if varying != 4 and (e2 < lo2 or e2 > hi2):
+                    continue
+                seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                                + (x[j, 2] - x[i, 2]) ** 2)
                 # bounding spheres of segment and edge
                 half_edge = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
                                             + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
@@ -350,11 +401,11 @@ def target_contact(net, state, target, dt, time_s):
                 mx = 0.5 * (x[i, 0] + x[j, 0] - corners[b, ca, 0] - corners[b, cb, 0])
                 my = 0.5 * (x[i, 1] + x[j, 1] - corners[b, ca, 1] - corners[b, cb, 1])
                 mz = 0.5 * (x[i, 2] + x[j, 2] - corners[b, ca, 2] - corners[b, cb, 2])
-                lim = 0.5 * seg + half_edge + margin + elem_radius[e]
-                if mx * mx + my * my + mz * mz > lim * lim:
+                lim_s = 0.5 * seg + half_edge + margin + elem_radius[e]
+                if mx * mx + my * my + mz * mz > lim_s * lim_s:
                     continue
-                s, u = closest_params(point(x, i), point(x, j), point(corners[b], ca),
-                                      point(corners[b], cb))
+                s, u = closest_params(point(x, i), point(x, j), _corner(corners, b, ca),
+                                      _corner(corners, b, cb))
                 if s <= 0.0 or s >= 1.0:
                     continue  # segment ends are nodes: handled against the faces
                 px = (1 - s) * x[i, 0] + s * x[j, 0]
@@ -384,7 +435,7 @@ def target_contact(net, state, target, dt, time_s):
                 weights[0] = 1 - s
                 weights[1] = s
                 hit = ((px, py, pz), (nx, ny, nz), dist - elem_radius[e], (rvx, rvy, rvz))
-                jn = _impulse(v, inv_mass, (nodes, weights, 2), hit, target, inv_i, w_vec, dt)
+                jn = _impulse(v, inv_mass, nodes, weights, 2, hit, body, dt)
                 if jn > 0.0:
                     total_jn += jn
                     _note_contact(events, kind, time_s, (px, py, pz))
@@ -400,6 +451,12 @@ def target_contact(net, state, target, dt, time_s):
     force = total_jn / dt
     if force > events[E_PEAK_FORCE]:
         events[E_PEAK_FORCE] = force
+
+
+@njit(cache=True, boundscheck=False)
+def _corner(corners, b, k):
+    """Corner k of box b as a tuple (no array view)."""
+    return corners[b, k, 0], corners[b, k, 1], corners[b, k, 2]
 
 
 @njit(cache=True, boundscheck=False)
