@@ -1,4 +1,14 @@
-"""Solver benchmark: prints one JSON object (see `rows`). Run: python bench/solver.py"""
+"""Solver benchmark: prints one JSON object (see `rows`) and writes bench/results/solver.json.
+
+Run: python bench/solver.py. Rows without contact: the paper's deployment (truss only) at
+subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4: `mission`, the
+default mission (config/default.yaml) run for 10 s through CaptureRun (deployment, wrap,
+closing line, towing), and `deployment_self_contact`, the paper's deployment with
+tether-tether contact. `phase_us_per_step`: wall time per step in the deployment (before
+the first touch of the target) and in the dense contact (from the wrap on), each a median
+over the repeats; `step_cost_vs_truss_only`: the mean step against the truss-only step of
+the same subdivisions.
+"""
 from __future__ import annotations
 
 import json
@@ -14,14 +24,19 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy_reference  # noqa: E402
 
+from tethernet_ros.capture.run import CaptureRun  # noqa: E402
 from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.physics.model import build_model  # noqa: E402
 from tethernet_ros.physics.solver import Solver, steps_per_interval  # noqa: E402
+from tethernet_ros.physics.target import E_FIRST_CONTACT  # noqa: E402
 
 REPEATS = 5
 CONTACT_REPEATS = 3  # contact rows are slow; median of 3
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
+RESULTS = Path(__file__).resolve().parent / 'results' / 'solver.json'
+MISSION_S = 10.0
+SUBDIVISIONS = (1, 2, 4)
 
 
 def _solver(subdivisions: int, config: Path = CONFIG) -> Solver:
@@ -29,13 +44,13 @@ def _solver(subdivisions: int, config: Path = CONFIG) -> Solver:
     return Solver(build_model(cfg, 0), cfg)
 
 
-def kernel_row(subdivisions: int, config: Path = CONFIG) -> dict:
-    """A whole run (solver.duration_s), stepped as `simulate` does, without recording."""
+def kernel_row(subdivisions: int) -> dict:
+    """A whole run of the paper's deployment (solver.duration_s), truss only, stepped as
+    `simulate` does, without recording."""
     times = []
-    contact = config != CONFIG
-    for _ in range(CONTACT_REPEATS if contact else REPEATS):
-        s = _solver(subdivisions, config)
-        cfg = load_config(config)
+    for _ in range(REPEATS):
+        s = _solver(subdivisions)
+        cfg = load_config(CONFIG)
         stride = steps_per_interval(s.dt_s, cfg.solver.record_interval_s)
         chunks = int(round(cfg.solver.duration_s / (stride * s.dt_s)))
         t0 = time.perf_counter()
@@ -43,13 +58,61 @@ def kernel_row(subdivisions: int, config: Path = CONFIG) -> dict:
             s.advance(stride)
         times.append((time.perf_counter() - t0) / (chunks * stride * s.dt_s))
     wall = statistics.median(times)
-    steps_per_sim_s = 1.0 / s.dt_s
-    row = {'subdivisions': subdivisions, 'contact': contact, 'case': config.name,
+    return {'subdivisions': subdivisions, 'contact': False, 'case': CONFIG.name,
+            'elements': s.model.n_elements, 'nodes': s.model.n_nodes, 'dt_s': s.dt_s,
+            'wall_s_per_sim_s': wall, 'real_time_factor': 1.0 / wall,
+            'ns_per_element_step': wall / (1.0 / s.dt_s) / s.model.n_elements * 1e9}
+
+
+def _phase(run: CaptureRun) -> str:
+    if run.wrap_time_s is not None:
+        return 'dense_contact'
+    if run.target is None or run.solver.events[E_FIRST_CONTACT] < 0:
+        return 'deployment'
+    return 'first_contact'
+
+
+def contact_row(case: str, subdivisions: int, truss_step_s: float) -> dict:
+    """A run through CaptureRun, advanced a record interval at a time, timed per phase."""
+    if case == 'mission':
+        sets = [f'solver.duration_s={MISSION_S}']
+        config = MISSION
+    else:
+        sets = ['contact.self_enabled=true']
+        config = CONFIG
+    cfg = load_config(config, [f'net.subdivisions={subdivisions}', *sets])
+    walls, phases, outcome = [], {}, None
+    for _ in range(CONTACT_REPEATS):
+        run = CaptureRun(cfg)
+        run.launch()
+        spent: dict[str, list[float]] = {}
+        t_run = time.perf_counter()
+        while not run.finished:
+            phase = _phase(run)
+            t0 = time.perf_counter()
+            steps = run.advance(run.stride)
+            cost = spent.setdefault(phase, [0.0, 0])
+            cost[0] += time.perf_counter() - t0
+            cost[1] += steps
+        walls.append((time.perf_counter() - t_run) / run.time_s)
+        for phase, (wall_s, steps) in spent.items():
+            phases.setdefault(phase, []).append(wall_s / steps * 1e6)
+        outcome = run.outcome()
+    s = run.solver
+    wall = statistics.median(walls)
+    phase_us = {'deployment': None, 'dense_contact': None}
+    phase_us.update({k: statistics.median(v) for k, v in phases.items()})
+    row = {'subdivisions': subdivisions, 'contact': True, 'case': case,
+           'config': config.name, 'duration_s': run.time_s,
            'elements': s.model.n_elements, 'nodes': s.model.n_nodes, 'dt_s': s.dt_s,
            'wall_s_per_sim_s': wall, 'real_time_factor': 1.0 / wall,
-           'ns_per_element_step': wall / steps_per_sim_s / s.model.n_elements * 1e9}
-    if contact:
-        row.update(s.contact_summary())
+           'ns_per_element_step': wall * s.dt_s / s.model.n_elements * 1e9,
+           'step_cost_vs_truss_only': wall * s.dt_s / truss_step_s,
+           'phase_us_per_step': phase_us,
+           'phase_vs_truss_only': {k: (None if v is None else v * 1e-6 / truss_step_s)
+                                   for k, v in phase_us.items()},
+           'result': outcome['result'] if outcome else None}
+    row.update(s.contact_summary() or {})
     return row
 
 
@@ -86,18 +149,18 @@ def compile_times() -> dict:
 def main() -> None:
     from tethernet_ros.physics import kernels
     kernels.warm_up()
-    rows = [kernel_row(n) for n in (1, 2, 4)]
+    rows = [kernel_row(n) for n in SUBDIVISIONS]
     ref = [numpy_row(r['subdivisions'], r) for r in rows]
-    truss = {r['subdivisions']: r['wall_s_per_sim_s'] for r in rows}
-    for n in (1, 4):
-        row = kernel_row(n, MISSION)
-        row['step_cost_vs_truss_only'] = (row['wall_s_per_sim_s'] * row['dt_s']) / (
-            truss[n] * row['dt_s'])
-        rows.append(row)
-    print(json.dumps({'benchmark': 'solver', 'repeats': REPEATS, 'config': CONFIG.name,
-                      'threads': 1, 'python': platform.python_version(),
-                      'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref},
-                     indent=2))
+    truss_step = {r['subdivisions']: r['wall_s_per_sim_s'] * r['dt_s'] for r in rows}
+    for case in ('mission', 'deployment_self_contact'):
+        rows += [contact_row(case, n, truss_step[n]) for n in SUBDIVISIONS]
+    report = {'benchmark': 'solver', 'repeats': REPEATS, 'contact_repeats': CONTACT_REPEATS,
+              'config': CONFIG.name, 'threads': 1, 'python': platform.python_version(),
+              'machine': platform.machine(), 'cpus': os.cpu_count(),
+              'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref}
+    text = json.dumps(report, indent=2)
+    RESULTS.write_text(text + '\n')
+    print(text)
 
 
 if __name__ == '__main__':

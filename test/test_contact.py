@@ -5,10 +5,10 @@ import pytest
 
 from tethernet_ros.config import load_config
 from tethernet_ros.physics.contact import closest_params
-from tethernet_ros.physics.model import SIDE
+from tethernet_ros.physics.model import SIDE, build_model
 from tethernet_ros.physics.solver import Solver
 
-from conftest import chain, make_model
+from conftest import CONFIG_DIR, chain, make_model
 
 RADIUS = 1e-3  # side tether: 2 mm diameter
 
@@ -105,3 +105,21 @@ def test_node_resting_on_a_face_gains_no_energy():
     assert worst <= 1e-12 * max(e0, 1.0)
     # the (free, 1e6 kg) plate is pushed along by the node's weight; the node rides on it
     assert s.x[0, 2] - (s.tstate[2] + 0.5) == pytest.approx(RADIUS, abs=1e-6)
+
+
+def test_the_broad_phase_does_not_change_the_result():
+    """The contacts of a step and their order follow from the state alone: another skin and
+    horizon (other candidate lists, rebuilt at other steps) give the same run to the bit."""
+    runs = []
+    for skin, horizon in ((0.01, 0.01), (0.05, 0.03)):
+        cfg = load_config(CONFIG_DIR / 'default.yaml', [f'contact.skin_m={skin}',
+                                                   f'contact.horizon_s={horizon}'])
+        s = Solver(build_model(cfg, 0), cfg)
+        s.advance(int(round(2.2 / s.dt_s)))  # deployment, first touch and the wrap begins
+        runs.append((s.x.copy(), s.v.copy(), s.tstate.copy(), s.contact_summary()))
+    (x1, v1, t1, c1), (x2, v2, t2, c2) = runs
+    assert c1['contacts_per_step'] > 1.0 and c1['rebuilds'] != c2['rebuilds']
+    assert c1['candidate_pairs_per_step'] < c2['candidate_pairs_per_step']
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(t1, t2)
