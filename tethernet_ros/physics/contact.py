@@ -82,6 +82,20 @@ def closest_params(a, b, c, d):
 
 
 @njit(cache=True, boundscheck=False)
+def lines_apart(x, a, b, c, d, reach):
+    """True if the lines through nodes a, b and through c, d are further apart than `reach`
+    (m): then so are the segments. Never for parallel lines. No division, no root: a cheap
+    reject before `closest_params`."""
+    d1x, d1y, d1z = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+    d2x, d2y, d2z = x[d, 0] - x[c, 0], x[d, 1] - x[c, 1], x[d, 2] - x[c, 2]
+    nx = d1y * d2z - d1z * d2y
+    ny = d1z * d2x - d1x * d2z
+    nz = d1x * d2y - d1y * d2x
+    w = (x[c, 0] - x[a, 0]) * nx + (x[c, 1] - x[a, 1]) * ny + (x[c, 2] - x[a, 2]) * nz
+    return w * w > reach * reach * (nx * nx + ny * ny + nz * nz)
+
+
+@njit(cache=True, boundscheck=False)
 def node_budgets(state, contact, body, body_on):
     """Choose the build's reference frame; per-node inflation skin + |v - u(x)| horizon_s (m).
 
@@ -199,11 +213,13 @@ def build_pairs(net, state, budget):
             # exact test: can the two tethers touch before the next rebuild?
             ea = live[order[p]]
             eb = live[order[q]]
+            reach = pad[p] + pad[q]
+            if lines_apart(x, ai, aj, bi, bj, reach):
+                continue
             s, u = closest_params(point(x, ai), point(x, aj), point(x, bi), point(x, bj))
             gx = (1 - s) * x[ai, 0] + s * x[aj, 0] - (1 - u) * x[bi, 0] - u * x[bj, 0]
             gy = (1 - s) * x[ai, 1] + s * x[aj, 1] - (1 - u) * x[bi, 1] - u * x[bj, 1]
             gz = (1 - s) * x[ai, 2] + s * x[aj, 2] - (1 - u) * x[bi, 2] - u * x[bj, 2]
-            reach = pad[p] + pad[q]
             dist_sq = gx * gx + gy * gy + gz * gz
             if dist_sq > reach * reach:
                 continue
@@ -221,9 +237,36 @@ def build_pairs(net, state, budget):
             count += 1
     # in element order, whatever the sweep's: the impulses are relaxed in this order, so the
     # result does not depend on when the list was built or how much it was inflated
-    key = pairs[:count, 0] * elem_i.shape[0] + pairs[:count, 1]
-    rank = np.argsort(key)
+    rank = _pair_order(pairs, count, elem_i.shape[0])
     return pairs[rank], gaps[rank]
+
+
+@njit(cache=True, boundscheck=False)
+def _pair_order(pairs, count, n_elements):
+    """The permutation putting pairs[:count] in element-pair order: a counting sort on the
+    first element, then an insertion sort on the second within each (short) run. np.argsort
+    takes some ten times longer on a few thousand pairs."""
+    start = np.zeros(n_elements + 1, np.int64)
+    for p in range(count):
+        start[pairs[p, 0] + 1] += 1
+    for e in range(n_elements):
+        start[e + 1] += start[e]
+    fill = start[:n_elements].copy()
+    rank = np.empty(count, np.int64)
+    for p in range(count):
+        e = pairs[p, 0]
+        rank[fill[e]] = p
+        fill[e] += 1
+    for e in range(n_elements):
+        for k in range(start[e] + 1, start[e + 1]):
+            item = rank[k]
+            second = pairs[item, 1]
+            m = k - 1
+            while m >= start[e] and pairs[rank[m], 1] > second:
+                rank[m + 1] = rank[m]
+                m -= 1
+            rank[m + 1] = item
+    return rank
 
 
 @njit(cache=True, boundscheck=False)
@@ -345,9 +388,9 @@ def self_contact(net, state, contact, dt):
     pairs, gaps, moved, mu, stats = (contact.pairs, contact.gaps, contact.moved,
                                      contact.friction, contact.stats)
     n_pairs = pairs.shape[0]
-    geo = np.empty((n_pairs, 6))   # s, u, nx, ny, nz, gap of each contact
-    node = np.empty((n_pairs, 4), np.int64)
-    acc = np.zeros(n_pairs)        # accumulated normal impulse
+    cap = 256                      # contacts, grown when needed (most pairs are not)
+    geo = np.empty((cap, 6))       # s, u, nx, ny, nz, gap of each contact
+    node = np.empty((cap, 4), np.int64)
     count = 0
     worst = 0.0
     steps, factor, spin_reach = contact.step, contact.bounds[B_FACTOR], contact.bounds[B_SPIN_REACH]
@@ -372,7 +415,8 @@ def self_contact(net, state, contact, dt):
         h2 = 0.5 * math.sqrt((x[d, 0] - x[c, 0]) ** 2 + (x[d, 1] - x[c, 1]) ** 2
                              + (x[d, 2] - x[c, 2]) ** 2)
         reach = h1 + h2 + radius[e1] + radius[e2] + reach_step
-        if mx * mx + my * my + mz * mz > reach * reach:
+        if (mx * mx + my * my + mz * mz > reach * reach
+                or lines_apart(x, a, b, c, d, radius[e1] + radius[e2] + reach_step)):
             continue
         s, u = closest_params(point(x, a), point(x, b), point(x, c), point(x, d))
         nx = (1 - s) * x[a, 0] + s * x[b, 0] - (1 - u) * x[c, 0] - u * x[d, 0]
@@ -384,6 +428,9 @@ def self_contact(net, state, contact, dt):
             continue
         if -gap > worst:
             worst = -gap
+        if count == cap:
+            geo, node = _grown(geo), _grown(node)
+            cap *= 2
         geo[count, 0] = s
         geo[count, 1] = u
         geo[count, 2] = nx / dist
@@ -395,6 +442,7 @@ def self_contact(net, state, contact, dt):
         node[count, 2] = c
         node[count, 3] = d
         count += 1
+    acc = np.zeros(count)          # accumulated normal impulse
     active = 0
     for it in range(ITERATIONS):
         for k in range(count):
@@ -404,6 +452,14 @@ def self_contact(net, state, contact, dt):
     stats[S_ACTIVE] += active
     if worst > stats[S_MAX_PENETRATION]:
         stats[S_MAX_PENETRATION] = worst
+
+
+@njit(cache=True, boundscheck=False)
+def _grown(a):
+    """A copy of the 2-d array `a` with twice its rows (the first half `a`)."""
+    out = np.empty((2 * a.shape[0], a.shape[1]), a.dtype)
+    out[:a.shape[0]] = a
+    return out
 
 
 @njit(cache=True, boundscheck=False)
