@@ -278,6 +278,7 @@ def update_list(net, state, contact, body, body_on, dt):
     node_budgets(state, contact, body, body_on)
     contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
     contact.x_build[:, :] = state.x
+    contact.x_prev[:, :] = state.x
     contact.bounds[B_LIVE] = np.sum(~state.folded)
     needs_rebuild(net, state, contact, dt)
     contact.stats[S_REBUILDS] += 1
@@ -377,23 +378,48 @@ def self_contact(net, state, contact, dt):
     accumulated, clamped normal impulses: ITERATIONS passes) so that a node touching several
     tethers ends the step approaching none of them.
 
-    Broad phase: a candidate's gap now is at least its build-time gap less the larger
-    `moved` of each of its elements, and its closing_reach at most `bounds`' factor times
-    the sum of their larger `step` plus the spin reach (`needs_rebuild`): a candidate whose
-    build-time gap exceeds the sum is skipped without computing its closest points. Pairs
-    off the list are further apart still (`needs_rebuild`).
+    Candidates: `gaps` holds a lower bound on each one's surface gap, its exact gap at the
+    build, then lowered at every call by what it can have lost since the last (at most the
+    larger displacement of each element's nodes, less any common displacement: `x_prev`
+    holds the positions of the last call) and raised to the exact gap whenever that is
+    computed. A candidate whose bound exceeds the larger of 2 dt |v_i - v_mean| of each
+    element (at least its closing_reach) is skipped without computing its closest points,
+    so pairs far apart cost a subtraction per step until they can have closed. Pairs off
+    the list are further apart still (`needs_rebuild`).
     """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j, radius = net.inv_mass, net.elem_i, net.elem_j, net.elem_radius
-    pairs, gaps, moved, mu, stats = (contact.pairs, contact.gaps, contact.moved,
-                                     contact.friction, contact.stats)
+    pairs, gaps, mu, stats = contact.pairs, contact.gaps, contact.friction, contact.stats
     n_pairs = pairs.shape[0]
     cap = 256                      # contacts, grown when needed (most pairs are not)
     geo = np.empty((cap, 6))       # s, u, nx, ny, nz, gap of each contact
     node = np.empty((cap, 4), np.int64)
     count = 0
     worst = 0.0
-    steps, factor, spin_reach = contact.step, contact.bounds[B_FACTOR], contact.bounds[B_SPIN_REACH]
+    # per node: its displacement since the last call, less the mean (what a pair's gap can
+    # have lost is at most the larger of each element's), and its speed about the mean
+    # velocity (2 dt times the larger of each element's bounds the pair's closing_reach)
+    n = x.shape[0]
+    x_prev = contact.x_prev
+    shift = np.empty((n, 3))
+    mean_shift = np.zeros(3)
+    mean_v = np.zeros(3)
+    for i in range(n):
+        for k in range(3):
+            shift[i, k] = x[i, k] - x_prev[i, k]
+            mean_shift[k] += shift[i, k]
+            mean_v[k] += v[i, k]
+    mean_shift /= n
+    mean_v /= n
+    lost = np.empty(n)
+    speed = np.empty(n)
+    for i in range(n):
+        lost[i] = math.sqrt((shift[i, 0] - mean_shift[0]) ** 2 + (shift[i, 1] - mean_shift[1]) ** 2
+                            + (shift[i, 2] - mean_shift[2]) ** 2)
+        speed[i] = 2.0 * dt * math.sqrt((v[i, 0] - mean_v[0]) ** 2 + (v[i, 1] - mean_v[1]) ** 2
+                                        + (v[i, 2] - mean_v[2]) ** 2)
+        for k in range(3):
+            x_prev[i, k] = x[i, k]
     for p in range(n_pairs):
         e1 = pairs[p, 0]
         e2 = pairs[p, 1]
@@ -401,9 +427,8 @@ def self_contact(net, state, contact, dt):
         b = elem_j[e1]
         c = elem_i[e2]
         d = elem_j[e2]
-        # the build gap less what it can have closed, against the largest closing_reach
-        reach_step = (max(moved[a], moved[b]) + max(moved[c], moved[d]) + factor
-                      * (max(steps[a], steps[b]) + max(steps[c], steps[d])) + spin_reach)
+        gaps[p] -= max(lost[a], lost[b]) + max(lost[c], lost[d])
+        reach_step = max(speed[a], speed[b]) + max(speed[c], speed[d])
         if gaps[p] > reach_step:
             continue
         # cheap reject: bounding spheres of the two segments, with that approach
@@ -417,6 +442,7 @@ def self_contact(net, state, contact, dt):
         reach = h1 + h2 + radius[e1] + radius[e2] + reach_step
         if (mx * mx + my * my + mz * mz > reach * reach
                 or lines_apart(x, a, b, c, d, radius[e1] + radius[e2] + reach_step)):
+            gaps[p] = reach_step  # the gap is larger
             continue
         s, u = closest_params(point(x, a), point(x, b), point(x, c), point(x, d))
         nx = (1 - s) * x[a, 0] + s * x[b, 0] - (1 - u) * x[c, 0] - u * x[d, 0]
@@ -424,6 +450,7 @@ def self_contact(net, state, contact, dt):
         nz = (1 - s) * x[a, 2] + s * x[b, 2] - (1 - u) * x[c, 2] - u * x[d, 2]
         dist = math.sqrt(nx * nx + ny * ny + nz * nz)
         gap = dist - radius[e1] - radius[e2]
+        gaps[p] = gap
         if dist < 1e-15 or gap > 0.0 and gap > closing_reach(v, a, b, c, d, dt):
             continue
         if -gap > worst:
@@ -443,11 +470,24 @@ def self_contact(net, state, contact, dt):
         node[count, 3] = d
         count += 1
     acc = np.zeros(count)          # accumulated normal impulse
+    # a contact that did not push, none of whose nodes has been pushed since, would not push
+    # now either: skipped (the same impulses, bit for bit, for a fraction of the passes)
+    pushes = 0
+    pushed_at = np.zeros(n, np.int64)   # per node: the push count when it was last pushed
+    seen_at = np.full(count, -1, np.int64)  # per contact: the push count at its last pass
     active = 0
     for it in range(ITERATIONS):
         for k in range(count):
-            if _relax(v, inv_mass, geo, node, acc, k, mu, dt) and it == 0:
-                active += 1
+            if acc[k] == 0.0 and seen_at[k] >= max(pushed_at[node[k, 0]], pushed_at[node[k, 1]],
+                                                   pushed_at[node[k, 2]], pushed_at[node[k, 3]]):
+                continue
+            seen_at[k] = pushes
+            if _relax(v, inv_mass, geo, node, acc, k, mu, dt):
+                pushes += 1
+                for m in range(4):
+                    pushed_at[node[k, m]] = pushes
+                if it == 0:
+                    active += 1
     stats[S_CANDIDATES] += n_pairs
     stats[S_ACTIVE] += active
     if worst > stats[S_MAX_PENETRATION]:

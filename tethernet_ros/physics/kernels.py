@@ -262,7 +262,8 @@ def warm_up() -> None:
                      folded=np.ones(1, np.bool_))
     advance(net, state, 1e-3, 1)
     contact = ContactState(pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0),
-                           x_build=x.copy(), frame=np.zeros(N_FRAME), frame_elapsed_s=0.0,
+                           x_build=x.copy(), x_prev=x.copy(), frame=np.zeros(N_FRAME),
+                           frame_elapsed_s=0.0,
                            budget=np.zeros(2), moved=np.zeros(2), step=np.zeros(2),
                            bounds=np.zeros(N_BOUNDS), friction=0.2, skin_m=0.01,
                            horizon_s=0.01, stats=np.zeros(N_STATS))

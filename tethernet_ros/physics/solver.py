@@ -95,8 +95,8 @@ class Solver:
         n = self.model.n_nodes
         self._contact = ContactState(
             pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0), x_build=self.x.copy(),
-            frame=np.zeros(N_FRAME), frame_elapsed_s=0.0, budget=np.zeros(n),
-            moved=np.zeros(n), step=np.zeros(n), bounds=np.zeros(N_BOUNDS),
+            x_prev=self.x.copy(), frame=np.zeros(N_FRAME), frame_elapsed_s=0.0,
+            budget=np.zeros(n), moved=np.zeros(n), step=np.zeros(n), bounds=np.zeros(N_BOUNDS),
             friction=c.friction, skin_m=c.skin_m, horizon_s=c.horizon_s,
             stats=self.contact_stats)
         self.target: TargetModel | None = build_target(cfg) if cfg.target.enabled else None

@@ -94,24 +94,25 @@ class ContactStateType(types.StructRef):
 class ContactState(structref.StructRefProxy):
     """Self-contact: the Verlet candidate list, its reference frame and the statistics."""
 
-    def __new__(cls, pairs, gaps, x_build, frame, frame_elapsed_s, budget, moved, step,
-                bounds, friction, skin_m, horizon_s, stats):
-        """Pairs (k, 2) int64 candidate elements and gaps (k,) m their surface gaps at the
-        last build (the kernels replace both on a rebuild); x_build (n, 3) m, positions at
-        that build; frame (contact.N_FRAME,) and frame_elapsed_s s, the reference frame of
+    def __new__(cls, pairs, gaps, x_build, x_prev, frame, frame_elapsed_s, budget, moved,
+                step, bounds, friction, skin_m, horizon_s, stats):
+        """Pairs (k, 2) int64 candidate elements and gaps (k,) m lower bounds on their
+        surface gaps (the kernels replace both on a rebuild and update the bounds at every
+        step); x_build (n, 3) m, positions at that build; x_prev (n, 3) m, at the last
+        step's self-contact; frame (contact.N_FRAME,) and frame_elapsed_s s, the reference frame of
         the build (a rigid motion: velocity m/s, angular velocity rad/s, origin m); budget
         (n,) m, each node's inflation; moved (n,) m, its displacement in that frame; step
         (n,) m, a bound on its displacement in this step; bounds (contact.N_BOUNDS,), the
         reach factor, the spin reach (m) and the live elements at the build; friction,
         Coulomb coefficient; skin_m m and horizon_s s of the budget; stats (N_STATS,)
         accumulated counters (contact.S_*)."""
-        return _new_contact_state(pairs, gaps, x_build, frame, float(frame_elapsed_s),
+        return _new_contact_state(pairs, gaps, x_build, x_prev, frame, float(frame_elapsed_s),
                                   budget, moved, step, bounds, float(friction),
                                   float(skin_m), float(horizon_s), stats)
 
 
 _define(ContactState, ContactStateType, (
-    'pairs', 'gaps', 'x_build', 'frame', 'frame_elapsed_s', 'budget', 'moved', 'step',
+    'pairs', 'gaps', 'x_build', 'x_prev', 'frame', 'frame_elapsed_s', 'budget', 'moved', 'step',
     'bounds', 'friction', 'skin_m', 'horizon_s', 'stats'))
 
 
