@@ -392,7 +392,7 @@ def self_contact(net, state, contact, dt):
     pairs, gaps, mu, stats = contact.pairs, contact.gaps, contact.friction, contact.stats
     n_pairs = pairs.shape[0]
     cap = 256                      # contacts, grown when needed (most pairs are not)
-    geo = np.empty((cap, 6))       # s, u, nx, ny, nz, gap of each contact
+    geo = np.empty((cap, 11))      # s, u, nx, ny, nz, gap, the 4 node weights w_k / m_k, w
     node = np.empty((cap, 4), np.int64)
     count = 0
     worst = 0.0
@@ -464,6 +464,15 @@ def self_contact(net, state, contact, dt):
         geo[count, 3] = ny / dist
         geo[count, 4] = nz / dist
         geo[count, 5] = gap
+        wa = (1 - s) * inv_mass[a]
+        wb = s * inv_mass[b]
+        wc = (1 - u) * inv_mass[c]
+        wd = u * inv_mass[d]
+        geo[count, 6] = wa
+        geo[count, 7] = wb
+        geo[count, 8] = wc
+        geo[count, 9] = wd
+        geo[count, 10] = (1 - s) * wa + s * wb + (1 - u) * wc + u * wd
         node[count, 0] = a
         node[count, 1] = b
         node[count, 2] = c
@@ -482,7 +491,7 @@ def self_contact(net, state, contact, dt):
                                                    pushed_at[node[k, 2]], pushed_at[node[k, 3]]):
                 continue
             seen_at[k] = pushes
-            if _relax(v, inv_mass, geo, node, acc, k, mu, dt):
+            if _relax(v, geo, node, acc, k, mu, dt):
                 pushes += 1
                 for m in range(4):
                     pushed_at[node[k, m]] = pushes
@@ -515,7 +524,7 @@ def closing_reach(v, a, b, c, d, dt):
 
 
 @njit(cache=True, boundscheck=False)
-def _relax(v, inv_mass, geo, node, acc, k, mu, dt):
+def _relax(v, geo, node, acc, k, mu, dt):
     """One sequential-impulse update of contact k; True if it pushed."""
     s, u = geo[k, 0], geo[k, 1]
     nx, ny, nz, gap = geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5]
@@ -524,11 +533,7 @@ def _relax(v, inv_mass, geo, node, acc, k, mu, dt):
     rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
     rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
     vn = rvx * nx + rvy * ny + rvz * nz
-    wa = (1 - s) * inv_mass[a]
-    wb = s * inv_mass[b]
-    wc = (1 - u) * inv_mass[c]
-    wd = u * inv_mass[d]
-    w = (1 - s) * wa + s * wb + (1 - u) * wc + u * wd
+    wa, wb, wc, wd, w = geo[k, 6], geo[k, 7], geo[k, 8], geo[k, 9], geo[k, 10]
     if w <= 0.0:
         return False
     target_vn = -gap / dt if gap >= 0.0 else -PUSHOUT * gap / dt
