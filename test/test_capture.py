@@ -65,13 +65,15 @@ def test_wrap_criterion_holds_in_the_geometry(mission):
 
 def test_a_launch_aimed_at_a_wing_is_a_wing_strike():
     cfg = load_config(MISSION, ['target.offset_z_m=-7.5', 'solver.duration_s=2.5'])
-    out = simulate(cfg).outcome
+    res = simulate(cfg)
+    out = res.outcome
     assert out['wing_strike'] and not out['captured'] and out['result'] == 'wing strike'
     x, y, z = out['wing_strike_point_m']
-    # on the +z wing of the shifted target (it spins about z, so its z span does not move)
+    # on the +z wing of the shifted target (it spins about z, so its z span does not move),
+    # within a contact's reach: the gap two steps at the launch speed close (docs/model.md 4.1)
     t = cfg.target
     wing_lo = t.offset_z_m + t.body_z_m / 2 + t.wing_gap_m
-    tol = 0.01
+    tol = 2 * cfg.launch.speed_mps * res.dt_s
     assert wing_lo - tol <= z <= wing_lo + t.wing_span_m + tol
     assert np.hypot(x - t.distance_m, y) <= np.hypot(t.wing_width_m, t.wing_thickness_m) / 2 + tol
     assert out['wing_strike_time_s'] == pytest.approx(out['first_contact_s'], abs=0.5)
