@@ -59,6 +59,22 @@ def test_subdivision(cfg):
     np.testing.assert_allclose(m.rest_length[m.elem_type != TOWING], 0.2)
 
 
+@pytest.mark.parametrize('n', [2, 4])
+def test_a_seed_stows_the_same_net_at_every_subdivision(cfg, n):
+    """Grid nodes and blocks start where they do at subdivisions 1; the subdivision nodes
+    lie on the chords between their segment's ends, evenly, so every element starts slack."""
+    coarse = build_model(cfg, 5)
+    fine = build_model(cfg.replace(**{'net.subdivisions': n}), 5)
+    grid = coarse.grid_shape[0] * coarse.grid_shape[1]
+    np.testing.assert_array_equal(fine.x0[:grid], coarse.x0[:grid])
+    np.testing.assert_array_equal(fine.x0[fine.block_nodes], coarse.x0[coarse.block_nodes])
+    chords = fine.x0[fine.elem_j] - fine.x0[fine.elem_i]
+    spans = coarse.x0[coarse.elem_j] - coarse.x0[coarse.elem_i]
+    np.testing.assert_allclose(chords.reshape(-1, n, 3),
+                               np.repeat(spans[:, None] / n, n, axis=1), atol=1e-12)
+    assert np.all(np.linalg.norm(chords, axis=1) < fine.rest_length)
+
+
 def test_stowed_state_is_slack_seeded_and_blocks_fly_at_launch_speed(cfg):
     a, b, c = build_model(cfg, 1), build_model(cfg, 1), build_model(cfg, 2)
     np.testing.assert_array_equal(a.x0, b.x0)

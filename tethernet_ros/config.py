@@ -62,7 +62,8 @@ class LaunchConfig:
     stowed_scale: float = spec(0.05, 1e-3, 0.5, 'stowed state: the flat deployed layout scaled '
                                'by this factor about the net centre')
     stowed_jitter_m: float = spec(5e-3, 0.0, 0.1, 'stowed state: sd of the seeded Gaussian '
-                                  'perturbation of every net node')
+                                  'perturbation of every grid node (subdivision nodes lie on '
+                                  'the chords between: the same stowed net at every mesh)')
     cabin_depth_m: float = spec(0.4, 0.0, 10.0, 'depth of the net cabin: the stowed net is a '
                                 'cone, its perimeter at the mouth, its centre this deep')
     unfold_resistance_n: float = spec(0.25, 0.0, 100.0, 'Coulomb force with which a folded '

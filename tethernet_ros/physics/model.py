@@ -22,7 +22,8 @@ class NetModel:
     """Contiguous float64/int arrays describing the truss; `x0`, `v0` are the stowed state.
 
     Shapes: n nodes, e elements. Nodes 0..nu*nv-1 are the grid nodes (index i*nv + j),
-    then subdivision nodes, then the N_BLOCKS blocks (`block_nodes`).
+    then the subdivision nodes of the grid, then each block (`block_nodes`) followed by the
+    subdivision nodes of its towing tether.
     """
 
     x0: np.ndarray          # (n, 3) m, stowed positions
@@ -88,6 +89,7 @@ class _Builder:
     def __init__(self):
         self.pos: list[np.ndarray] = []
         self.elems: list[tuple[int, int, int]] = []
+        self.between: list[tuple[int, int, int, float]] = []  # (node, a, b, fraction a to b)
 
     def node(self, p) -> int:
         self.pos.append(np.asarray(p, float))
@@ -99,9 +101,30 @@ class _Builder:
         pa, pb = self.pos[a], self.pos[b]
         for k in range(1, n):
             cur = self.node(pa + (pb - pa) * k / n)
+            self.between.append((cur, a, b, k / n))
             self.elems.append((prev, cur, kind))
             prev = cur
         self.elems.append((prev, b, kind))
+
+
+def _stowed(x_ref: np.ndarray, n_grid: int, between: list[tuple[int, int, int, float]],
+            cfg: Config, seed: int) -> np.ndarray:
+    """The stowed positions (docs/model.md section 1.4), drawn on the grid nodes and blocks;
+    subdivision nodes lie on the chords between their segment's ends, so every resolution
+    starts from the same folded net (the jitter of a seed does not depend on the mesh)."""
+    launch = cfg.launch
+    half_l, half_w = cfg.net.length_m / 2, cfg.net.width_m / 2
+    x0 = x_ref * launch.stowed_scale
+    # Cone fold: the perimeter at the cabin mouth (x = 0), the centre at the bottom.
+    ring = np.maximum(np.abs(x_ref[:, 1]) / half_l, np.abs(x_ref[:, 2]) / half_w)
+    x0[:, 0] = -launch.cabin_depth_m * np.clip(1.0 - ring, 0.0, 1.0)
+    jitter = np.zeros_like(x0)
+    jitter[:n_grid] = np.random.default_rng(seed).normal(0.0, launch.stowed_jitter_m,
+                                                          size=(n_grid, 3))
+    x0 = x0 + jitter
+    for node, a, b, f in between:
+        x0[node] = (1.0 - f) * x0[a] + f * x0[b]
+    return x0
 
 
 def build_model(cfg: Config, seed: int, *, block_mass_kg: np.ndarray | None = None,
@@ -160,14 +183,7 @@ def build_model(cfg: Config, seed: int, *, block_mass_kg: np.ndarray | None = No
     reduced = mass[ei] * mass[ej] / (mass[ei] + mass[ej])
     damping = 2.0 * cfg.solver.damping_ratio * np.sqrt(stiffness * reduced)
 
-    rng = np.random.default_rng(seed)
-    x0 = x_ref * launch.stowed_scale
-    # Cone fold: the perimeter at the cabin mouth (x = 0), the centre at the bottom.
-    ring = np.maximum(np.abs(x_ref[:, 1]) / half_l, np.abs(x_ref[:, 2]) / half_w)
-    x0[:, 0] = -launch.cabin_depth_m * np.clip(1.0 - ring, 0.0, 1.0)
-    jitter = rng.normal(0.0, launch.stowed_jitter_m, size=(n, 3))
-    jitter[block_nodes] = 0.0
-    x0 = x0 + jitter
+    x0 = _stowed(x_ref, nu * nv, b.between, cfg, seed)
 
     v0 = np.zeros((n, 3))
     ang = math.radians(launch.angle_deg)
