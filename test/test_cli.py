@@ -9,7 +9,8 @@ from conftest import CONFIG_DIR
 
 REQUIRED = ['max_long_side_m', 'max_short_side_m', 'max_area_m2', 'time_of_max_area_s',
             'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2',
-            'peak_tension_n', 'stable_dt_s', 'dt_s', 'elements', 'wall_s']
+            'peak_tension_n', 'fig9_tension_n', 'fig9_tension_time_s', 'stable_dt_s', 'dt_s',
+            'elements', 'wall_s']
 
 
 def _run(*args, **kw):
@@ -23,7 +24,8 @@ def test_json_single_run_has_the_contract_keys():
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert set(REQUIRED) <= set(out)
-    assert set(out['peak_tension_n']) == {'main', 'side', 'towing'}
+    assert set(out['peak_tension_n']) == set(out['fig9_tension_n']) == {'main', 'side', 'towing'}
+    assert all(out['fig9_tension_n'][k] <= out['peak_tension_n'][k] for k in out['peak_tension_n'])
     assert out['elements'] == 440 and 0 < out['dt_s'] <= out['stable_dt_s']
     assert len(out['shape_preserving_m']) == 2
 
@@ -38,6 +40,7 @@ def test_json_ensemble_gives_statistics(tmp_path):
         assert set(out[key]) >= {'mean', 'sd', 'min', 'max'}
         assert out[key]['min'] <= out[key]['mean'] <= out[key]['max']
     assert set(out['peak_tension_n']['main']) >= {'mean', 'sd', 'min', 'max'}
+    assert set(out['fig9_tension_time_s']['side']) >= {'mean', 'sd', 'min', 'max'}
     assert (tmp_path / 'fig15_deployment.png').stat().st_size > 10_000
     assert json.loads((tmp_path / 'summary.json').read_text()) == out
     series = sorted(tmp_path.glob('timeseries_seed*.csv'))
@@ -47,6 +50,18 @@ def test_json_ensemble_gives_statistics(tmp_path):
     assert float(rows[0]['time_s']) == 0.0 and len(rows) > 300
     areas = [float(r['area_m2']) for r in rows]
     assert out['max_area_m2']['min'] * 0.999 <= max(areas) <= out['max_area_m2']['max'] * 1.001
+
+
+def test_table_gives_each_kinds_fig9_tension_its_time_and_largest_sample():
+    proc = _run('--config', str(CONFIG_DIR / 'paper_deployment.yaml'),
+                '--set', 'solver.duration_s=2.5')
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    for kind, paper in (('main', '2.6'), ('side', '1.6'), ('towing', '4.5')):
+        row = next(i for i, line in enumerate(lines) if line.startswith(f'tension {kind} (N)'))
+        assert lines[row].endswith(f'{paper} (Fig. 9)')
+        assert lines[row + 1].strip().startswith('at (s)')
+        assert lines[row + 2].strip().startswith('largest sample (N)')
 
 
 def test_progress_bar_goes_to_stderr_for_long_runs():

@@ -6,6 +6,7 @@ import numpy as np
 from tethernet_ros.physics.model import TETHER_TYPES, NetModel
 
 AREA_LIMIT_M2_FRACTION = 0.8  # shape-preserving threshold: 80 % of the nominal area
+TENSION_WINDOW_S = 0.1  # moving average of the Fig. 9 tensions: longer than a node's ringing
 
 
 def geometry_series(model: NetModel, positions: np.ndarray) -> dict[str, np.ndarray]:
@@ -97,6 +98,31 @@ def peak_tensions(model: NetModel, time_s: np.ndarray, tension: np.ndarray
         per_frame = tension[:, model.elem_type == code].max(axis=1, initial=0.0)
         k = int(np.argmax(per_frame))
         peak[name], when[name] = float(per_frame[k]), float(time_s[k])
+    return peak, when
+
+
+def fig9_tensions(model: NetModel, time_s: np.ndarray, tension: np.ndarray
+                  ) -> tuple[dict[str, float], dict[str, float]]:
+    """The paper's Fig. 9 way: per tether kind, the tension history of its most loaded element,
+    each element's frames averaged over a centred TENSION_WINDOW_S window; its peak and when.
+
+    The window takes out the millisecond ringing of single lumped nodes (the sampled spikes
+    `peak_tensions` reports) and keeps the loads of the deployment (0.1 s and longer).
+    """
+    step = float(time_s[1] - time_s[0]) if time_s.size > 1 else 1.0
+    width = max(1, int(round(TENSION_WINDOW_S / step)))
+    cumulative = np.vstack([np.zeros((1, tension.shape[1])), np.cumsum(tension, axis=0)])
+    k = np.arange(tension.shape[0])
+    lo, hi = np.maximum(k - width // 2, 0), np.minimum(k - width // 2 + width, tension.shape[0])
+    smooth = (cumulative[hi] - cumulative[lo]) / (hi - lo)[:, None]
+    peak, when = {}, {}
+    for code, name in enumerate(TETHER_TYPES):
+        kind = smooth[:, model.elem_type == code]
+        if kind.size == 0:
+            peak[name], when[name] = 0.0, 0.0
+            continue
+        frame, _ = np.unravel_index(int(np.argmax(kind)), kind.shape)
+        peak[name], when[name] = float(kind.max()), float(time_s[frame])
     return peak, when
 
 

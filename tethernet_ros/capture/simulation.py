@@ -11,6 +11,7 @@ import numpy as np
 from tethernet_ros.capture.metrics import (
     block_speeds,
     deployment_indices,
+    fig9_tensions,
     geometry_series,
     peak_tensions,
 )
@@ -42,6 +43,8 @@ class RunResult:
     indices: dict
     peak_tension_n: dict[str, float]
     peak_tension_time_s: dict[str, float]
+    fig9_tension_n: dict[str, float]
+    fig9_tension_time_s: dict[str, float]
     wall_s: float
     contact: dict | None = None          # broad/narrow phase statistics (self-contact on)
     target_states: np.ndarray | None = None  # (T, 13), target on
@@ -71,6 +74,8 @@ class RunResult:
         k = int(np.argmax(self.series['area_m2']))
         return {**self.indices, 'peak_tension_n': self.peak_tension_n,
                 'peak_tension_time_s': self.peak_tension_time_s,
+                'fig9_tension_n': self.fig9_tension_n,
+                'fig9_tension_time_s': self.fig9_tension_time_s,
                 'block_speed_at_max_area_mps': [round(float(s), 3) for s in speeds[k]],
                 'stable_dt_s': self.stable_dt_s, 'element_wave_dt_s': self.element_wave_dt_s,
                 'dt_s': self.dt_s, 'elements': self.model.n_elements,
@@ -129,12 +134,14 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     series = geometry_series(model, pos)
     nominal = cfg.net.length_m * cfg.net.width_m
     peak, peak_time = peak_tensions(model, t, tension)
+    fig9, fig9_time = fig9_tensions(model, t, tension)
     return RunResult(
         config=cfg, seed=run.seed, model=model, dt_s=solver.dt_s,
         stable_dt_s=solver.stable.dt_s, element_wave_dt_s=solver.stable.element_wave_dt_s,
         time_s=t, positions=pos, velocities=vel, tension=tension, energy=energy,
         momentum=momentum, series=series, indices=deployment_indices(t, series, nominal),
-        peak_tension_n=peak, peak_tension_time_s=peak_time, wall_s=wall,
+        peak_tension_n=peak, peak_tension_time_s=peak_time, fig9_tension_n=fig9,
+        fig9_tension_time_s=fig9_time, wall_s=wall,
         contact=solver.contact_summary(), target_states=states,
         target_boxes=solver.boxes if targeted else None, events_history=events,
         outcome=run.outcome(), rig_history=rig, chaser_states=chaser)

@@ -143,9 +143,12 @@ def _print_table(summary: dict) -> None:
     print(f"{'index':24s} {'this run':46s} paper")
     for key in rows:
         print(f'{key:24s} {_fmt(summary.get(key)):46s} {_fmt(PAPER_BASELINE.get(key, "-"))}')
-    for kind, peak in summary['peak_tension_n'].items():
-        print(f"{'peak tension ' + kind + ' (N)':24s} {_fmt(peak):46s} "
-              f"{_fmt(PAPER_BASELINE['peak_tension_n'][kind])}")
+    for kind, peak in summary['fig9_tension_n'].items():
+        print(f"{'tension ' + kind + ' (N)':24s} {_fmt(peak):46s} "
+              f"{_fmt(PAPER_BASELINE['peak_tension_n'][kind])} (Fig. 9)")
+        print(f"{'  at (s)':24s} {_fmt(summary['fig9_tension_time_s'][kind]):46s} 1.28-1.57")
+        print(f"{'  largest sample (N)':24s} {_fmt(summary['peak_tension_n'][kind])} at "
+              f"{_fmt(summary['peak_tension_time_s'][kind])} s")
     outcome = summary.get('outcome')
     if outcome and 'results' in outcome:
         print(f"{'capture outcomes':24s} {outcome['results']}")
