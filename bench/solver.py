@@ -31,7 +31,7 @@ from tethernet_ros.physics.solver import Solver, steps_per_interval  # noqa: E40
 from tethernet_ros.physics.target import E_FIRST_CONTACT  # noqa: E402
 
 REPEATS = 5
-CONTACT_REPEATS = 3  # contact rows are slow; median of 3
+CONTACT_REPEATS = 5  # contact rows: median of 5, as for the truss rows
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 RESULTS = Path(__file__).resolve().parent / 'results' / 'solver.json'

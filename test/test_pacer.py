@@ -32,15 +32,15 @@ def test_restart_owes_one_period_not_the_pause():
     assert p.steps(60.0, 1.0, PERIOD, DT) == 10
 
 
-def test_as_fast_as_possible_fills_most_of_the_tick():
+def test_as_fast_as_possible_is_recorded_but_never_an_overrun():
+    """At factor 0 the node steps until FILL_FRACTION of the tick is spent; the pacer keeps
+    the step time and the achieved factor, and counts no overrun however long a tick took."""
     p = Pacer()
-    fill = FILL_FRACTION * PERIOD
-    assert p.steps(0.0, 0.0, PERIOD, DT) == round(fill / 1e-5)  # before any measurement
-    p.took(0.0, 800, 0.004, 0.8, 0.0, PERIOD, DT)  # 5 us a step
-    assert p.steps(0.01, 0.0, PERIOD, DT) == round(fill / 5e-6)
-    p.took(0.01, 1600, 0.5, 2.4, 0.0, PERIOD, DT)  # far over the tick: never 0 steps
-    assert p.steps(0.51, 0.0, PERIOD, DT) == int(fill / (0.5 / 1600))
-    assert p.overruns == 0  # overruns count only against a real-time target
+    p.took(0.0, 800, FILL_FRACTION * PERIOD, 0.8, 0.0, PERIOD, DT)
+    p.took(0.01, 1600, 0.5, 2.4, 0.0, PERIOD, DT)  # far over the tick
+    assert p.overruns == 0
+    assert p.step_wall_s == 0.5 / 1600
+    assert p.achieved() == pytest.approx((2.4 - 0.8) / 0.01)
 
 
 def test_overruns_and_the_achieved_factor_window():

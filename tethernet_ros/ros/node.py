@@ -38,7 +38,7 @@ from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.model import N_BLOCKS
 from tethernet_ros.ros import messages as ros_messages
-from tethernet_ros.ros.pacer import Pacer
+from tethernet_ros.ros.pacer import FILL_FRACTION, Pacer
 from tethernet_ros.ros.params import current_config, declare_all
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
@@ -223,11 +223,16 @@ class CaptureNode(Node):
     def _advance(self, now: float) -> None:
         run, node_cfg = self.run, self.cfg.node
         factor, period = node_cfg.real_time_factor, 1.0 / node_cfg.step_rate_hz
-        n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
-        if n_steps == 0:
-            return
         t0 = time.perf_counter()
-        taken = run.advance(n_steps)
+        if factor > 0:
+            n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
+            if n_steps == 0:
+                return
+            taken = run.advance(n_steps)
+        else:  # as fast as it can: record intervals until FILL_FRACTION of the tick is spent
+            taken, deadline = 0, now + FILL_FRACTION * period
+            while run.running and time.perf_counter() < deadline:
+                taken += run.advance(run.stride)
         self._wall['solver'] += time.perf_counter() - t0
         if run.state == DIVERGED:
             self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')

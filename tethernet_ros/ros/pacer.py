@@ -6,15 +6,15 @@ from collections import deque
 MAX_TICK_SIM_S = 0.1  # a stalled tick never makes the simulation jump more than this
 WINDOW_S = 2.0        # span of the achieved real-time factor
 FILL_FRACTION = 0.9   # at factor 0, the share of a tick spent stepping (the rest: messages)
-FIRST_STEP_S = 1e-5   # at factor 0, the step time assumed before one is measured
 
 
 class Pacer:
     """How many solver steps each tick takes, and the real-time factor achieved.
 
     At a factor > 0 a tick owes (wall time since the last tick) x factor of simulated time,
-    at most MAX_TICK_SIM_S, carried over in whole steps; at factor 0 it fills FILL_FRACTION
-    of its period at the last measured step time. Times in s; `now` is a monotonic clock.
+    at most MAX_TICK_SIM_S, carried over in whole steps. At factor 0 the node steps until
+    FILL_FRACTION of the tick's period is spent (watching the clock) and only reports the
+    steps here. Times in s; `now` is a monotonic clock.
     """
 
     def __init__(self):
@@ -29,16 +29,11 @@ class Pacer:
         self.last_wall_s = None
 
     def steps(self, now_s: float, factor: float, period_s: float, dt_s: float) -> int:
-        """The steps this tick should take."""
-        if factor > 0:
-            elapsed = period_s if self.last_wall_s is None else now_s - self.last_wall_s
-            self.carry_s += min(elapsed * factor, MAX_TICK_SIM_S)
-            n_steps = int(self.carry_s / dt_s)
-        else:
-            per_step = self.step_wall_s or FIRST_STEP_S
-            n_steps = max(1, int(FILL_FRACTION * period_s / per_step))
+        """The steps this tick owes at real-time factor `factor` > 0."""
+        elapsed = period_s if self.last_wall_s is None else now_s - self.last_wall_s
+        self.carry_s += min(elapsed * factor, MAX_TICK_SIM_S)
         self.last_wall_s = now_s
-        return n_steps
+        return int(self.carry_s / dt_s)
 
     def took(self, now_s: float, n_steps: int, wall_s: float, sim_time_s: float,
              factor: float, period_s: float, dt_s: float) -> None:
