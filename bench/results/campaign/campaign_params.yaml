@@ -39,7 +39,7 @@ tethernet_capture:
       dt_s: 0.0
       cfl_fraction: 0.9
       damping_ratio: 0.03
-      duration_s: 3.0
+      duration_s: 10.0
       record_interval_s: 0.01
     contact:
       self_enabled: true
@@ -68,6 +68,39 @@ tethernet_capture:
     capture:
       wrap_blocks: 8
       wrap_contact_s: 0.5
+      release_s: 1.0
+    closing:
+      enabled: true
+      ring_every: 2
+      winch_blocks: all
+      diameter_m: 0.001
+      modulus_pa: 59500000.0
+      ring_friction: 0.0
+      reel_speed_mps: 5.0
+      stall_tension_n: 15.0
+      min_length_m: 3.0
+      trigger: blocks
+      delay_s: 0.5
+      trigger_blocks: 8
+      closed_speed_fraction: 0.05
+    tether:
+      enabled: true
+      diameter_m: 0.002
+      modulus_pa: 59500000.0
+      bridle_radius_m: 1.6
+      brake_force_n: 0.5
+      tension_limit_n: 30.0
+      tension_setpoint_n: 10.0
+      winch_speed_mps: 0.3
+      min_length_m: 20.0
+    chaser:
+      mass_kg: 500.0
+      size_m: 1.5
+      recoil: true
+    towing:
+      delay_s: 2.0
+      ramp_s: 2.0
+      force_n: 10.0
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0
@@ -87,3 +120,6 @@ tethernet_capture:
       directory: runs
       flush_s: 1.0
       chunk_kib: 256
+    live:
+      foxglove_port: 0
+      foxglove_host: 127.0.0.1
