@@ -6,8 +6,8 @@
   time per wall second). The node serialises each message once and publishes the bytes, so
   the added cost is the MCAP write (chunking, zstd compression, indexing); building and
   serialising the messages, which publishing needs anyway, is reported beside it;
-- bytes per simulated second of a logged 4 s mission;
-- the time `tethernet replay` takes to convert that 4 s run to .rrd.
+- bytes per simulated second of the logged default mission (20 s);
+- the time `tethernet replay` takes to convert that run to .rrd.
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def recording_cost(subdivisions: int, tmp: Path) -> dict:
     s = Solver(build_model(cfg, 0), cfg)
     s.advance(int(1.2 / s.dt_s))  # a deployed net
     n = cfg.node
-    log = RunLog(tmp / 'cost.mcap', cfg, source='bench')
+    log = RunLog(tmp / f'cost_sub{subdivisions}', cfg, source='bench')
     per_second = {'markers': n.markers_rate_hz, 'blocks': n.blocks_rate_hz,
                   'metrics': n.metrics_rate_hz, 'diagnostics': n.diagnostics_rate_hz,
                   'clock': n.step_rate_hz}
