@@ -1,7 +1,7 @@
 """The node's real-time pacing, fed with made-up wall-clock readings (no DDS, no clock)."""
 import pytest
 
-from tethernet_ros.ros.pacer import FILL_FRACTION, MAX_TICK_SIM_S, Pacer
+from tethernet_ros.ros.pacer import FAST_TICK_S, MAX_TICK_SIM_S, Pacer
 
 DT, PERIOD = 1e-3, 0.01
 
@@ -33,10 +33,10 @@ def test_restart_owes_one_period_not_the_pause():
 
 
 def test_as_fast_as_possible_is_recorded_but_never_an_overrun():
-    """At factor 0 the node steps until FILL_FRACTION of the tick is spent; the pacer keeps
-    the step time and the achieved factor, and counts no overrun however long a tick took."""
+    """At factor 0 the node steps for FAST_TICK_S a tick; the pacer keeps the step time and
+    the achieved factor, and counts no overrun however long a tick took."""
     p = Pacer()
-    p.took(0.0, 800, FILL_FRACTION * PERIOD, 0.8, 0.0, PERIOD, DT)
+    p.took(0.0, 800, FAST_TICK_S, 0.8, 0.0, PERIOD, DT)
     p.took(0.01, 1600, 0.5, 2.4, 0.0, PERIOD, DT)  # far over the tick
     assert p.overruns == 0
     assert p.step_wall_s == 0.5 / 1600

@@ -136,7 +136,7 @@ def all_finite(a):
     return True
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, nogil=True)
 def advance(net, state, dt, n_steps):
     """Take `n_steps` steps of size `dt` in place; `force` must be zero on entry (and is on
     exit). `tension` holds the last step's element tensions. Returns False if the state is no
@@ -168,7 +168,7 @@ def update_position(state, dt):
             x[i, k] += dt * v[i, k]
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, nogil=True)
 def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_on, target_on):
     """`advance` with contact, in the stage order: tether forces, velocity update,
     self-contact impulses (if `self_on`; rebuilding the candidate list when needed), target

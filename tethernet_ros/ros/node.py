@@ -38,7 +38,7 @@ from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.model import N_BLOCKS
 from tethernet_ros.ros import messages as ros_messages
-from tethernet_ros.ros.pacer import FILL_FRACTION, Pacer
+from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer
 from tethernet_ros.ros.params import current_config, declare_all
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
@@ -215,10 +215,14 @@ class CaptureNode(Node):
             now = time.perf_counter()
             if self.run.running:
                 self._advance(now)
-            t0, sent = time.perf_counter(), self._wall['publishing'] + self._wall['logging']
-            self._publish_all(force=False, now=now)
-            self._wall['messages'] += time.perf_counter() - t0 - (
-                self._wall['publishing'] + self._wall['logging'] - sent)
+            self._publish_due(now)
+
+    def _publish_due(self, now: float, *, clock: bool = True) -> None:
+        """/clock and the messages whose rate says they are due, their build time accounted."""
+        t0, sent = time.perf_counter(), self._wall['publishing'] + self._wall['logging']
+        self._publish_all(force=False, now=now, clock=clock)
+        self._wall['messages'] += time.perf_counter() - t0 - (
+            self._wall['publishing'] + self._wall['logging'] - sent)
 
     def _advance(self, now: float) -> None:
         run, node_cfg = self.run, self.cfg.node
@@ -229,16 +233,19 @@ class CaptureNode(Node):
             if n_steps == 0:
                 return
             taken = run.advance(n_steps)
-        else:  # as fast as it can: record intervals until FILL_FRACTION of the tick is spent
-            taken, deadline = 0, now + FILL_FRACTION * period
+            stepping = time.perf_counter() - t0
+        else:  # as fast as it can: record intervals for FAST_TICK_S, messages due between them
+            taken, stepping, deadline = 0, 0.0, now + FAST_TICK_S
             while run.running and time.perf_counter() < deadline:
+                start = time.perf_counter()
                 taken += run.advance(run.stride)
-        self._wall['solver'] += time.perf_counter() - t0
+                stepping += time.perf_counter() - start
+                self._publish_due(time.perf_counter(), clock=False)  # /clock once a tick
+        self._wall['solver'] += stepping
         if run.state == DIVERGED:
             self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')
         else:
-            self.pacer.took(now, taken, time.perf_counter() - t0, run.time_s, factor, period,
-                            run.solver.dt_s)
+            self.pacer.took(now, taken, stepping, run.time_s, factor, period, run.solver.dt_s)
         if run.state == DIVERGED or run.finished:  # the run is over: the clock stops
             self._publish_all(force=True)
             self.close_log()
@@ -250,12 +257,14 @@ class CaptureNode(Node):
             return True
         return False
 
-    def _publish_all(self, *, force: bool, now: float | None = None) -> None:
+    def _publish_all(self, *, force: bool, now: float | None = None, clock: bool = True) -> None:
+        """/clock (unless not `clock`) and every topic due at its rate (all if `force`)."""
         now = time.perf_counter() if now is None else now
         run, n = self.run, self.cfg.node
         s, t = run.solver, run.time_s
         targeted = s.target is not None
-        self._emit(self.pub_clock, ros_messages.clock(t))
+        if clock:
+            self._emit(self.pub_clock, ros_messages.clock(t))
         if self._due('markers', n.markers_rate_hz, now, force):
             markers = ros_messages.net_markers(
                 s.model, s.x, s.tension, s.boxes if targeted else None,

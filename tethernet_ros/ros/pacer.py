@@ -5,16 +5,17 @@ from collections import deque
 
 MAX_TICK_SIM_S = 0.1  # a stalled tick never makes the simulation jump more than this
 WINDOW_S = 2.0        # span of the achieved real-time factor
-FILL_FRACTION = 0.9   # at factor 0, the share of a tick spent stepping (the rest: messages)
+FAST_TICK_S = 0.045   # at factor 0 a tick steps this long, publishing what falls due between
+#                       record intervals: the executor's overhead per tick stays small
 
 
 class Pacer:
     """How many solver steps each tick takes, and the real-time factor achieved.
 
     At a factor > 0 a tick owes (wall time since the last tick) x factor of simulated time,
-    at most MAX_TICK_SIM_S, carried over in whole steps. At factor 0 the node steps until
-    FILL_FRACTION of the tick's period is spent (watching the clock) and only reports the
-    steps here. Times in s; `now` is a monotonic clock.
+    at most MAX_TICK_SIM_S, carried over in whole steps. At factor 0 the node steps for
+    FAST_TICK_S a tick (watching the clock) and only reports the steps here. Times in s;
+    `now` is a monotonic clock.
     """
 
     def __init__(self):
