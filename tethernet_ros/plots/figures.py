@@ -56,12 +56,13 @@ def _draw(ax, f: Snapshot, a: int, b: int, *, frame_wings: bool = True) -> None:
     edges = f.box_edges if frame_wings else f.box_edges[:len(EDGES)]  # the body's come first
     framed = np.concatenate([f.segments.reshape(-1, 3), f.blocks] + list(edges))
     lo, hi = framed.min(axis=0), framed.max(axis=0)
-    pad = 0.08 * max(hi[a] - lo[a], hi[b] - lo[b], 1.0)
+    centre = (lo + hi) / 2
+    half = 0.54 * max(hi[a] - lo[a], hi[b] - lo[b], 1.0)  # square panels, 8 % margin
     if f.tether is not None:
         ax.plot(f.tether[:, a], f.tether[:, b], color=TETHER_RGBA, lw=1.2)
-    ax.set_xlim(lo[a] - pad, hi[a] + pad)
-    ax.set_ylim(lo[b] - pad, hi[b] + pad)
-    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlim(centre[a] - half, centre[a] + half)
+    ax.set_ylim(centre[b] - half, centre[b] + half)
+    ax.set_aspect('equal', adjustable='box')
     ax.grid(alpha=0.3)
 
 
