@@ -36,8 +36,10 @@ def _metrics(msg: JointState) -> dict:
 
 @pytest.fixture(scope='module')
 def mission():
-    """The default mission as fast as the node can run it, for 8 s of simulated time."""
-    s = Session('node.real_time_factor:=0.0', 'solver.duration_s:=8.0')
+    """The default mission as fast as the node can run it, for 10 s of simulated time, its
+    state in /diagnostics at 20 Hz (at factor 0 a phase of 2 s can pass in half a second)."""
+    s = Session('node.real_time_factor:=0.0', 'solver.duration_s:=10.0',
+                'node.diagnostics_rate_hz:=20.0')
     yield s
     assert s.close() == 0, s.process.output()
 
