@@ -116,7 +116,8 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         momentum[k] = solver.momentum()
         if targeted:
             states[k], events[k] = solver.tstate, solver.events
-        for key, value in solver.energy().items():
+        at, now = solver.last_energy  # computed by the advance that ended here, if one did
+        for key, value in (now if at == solver.steps else solver.energy()).items():
             energy[key][k] = value
 
     run.launch()

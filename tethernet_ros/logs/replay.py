@@ -62,8 +62,8 @@ def send(rec: rr.RecordingStream, data: LogData) -> None:
                              [len(n) for n in data.nodes]))
         for entity, strips, colour in (('net/closing_line', data.closing_lines, CLOSING_RGBA),
                                        ('net/main_tether', data.tethers, TETHER_RGBA)):
-            if any(s is not None for s in strips):
-                present = [k for k, s in enumerate(strips) if s is not None]
+            present = [k for k, s in enumerate(strips) if s is not None]
+            if present:
                 rec.send_columns(entity, indexes=_time(data.marker_t[present]),
                                  columns=rr.LineStrips3D.columns(
                                      strips=[strips[k] for k in present],

@@ -77,6 +77,8 @@ class Solver:
         self._net = self._build_net(cfg)
         self._setup_contact(cfg)
         self.initial_energy = self.energy()['total_j']
+        self.last_energy: tuple[int, dict[str, float]] = (-1, {})  # (steps, energy()) of
+        #                                                 the last advance's runaway check
 
     def _build_net(self, cfg: Config) -> Net:
         m = self.model
@@ -136,7 +138,8 @@ class Solver:
             raise DivergenceError(f'solver diverged at t = {self.time_s:.4f} s: non-finite '
                                   f'state (dt {self.dt_s:.3g} s, stable {self.stable.dt_s:.3g} s)',
                                   time_s=self.time_s)
-        energy = self.energy()['total_j']
+        self.last_energy = (self.steps, self.energy())
+        energy = self.last_energy[1]['total_j']
         if energy > ENERGY_RUNAWAY_FACTOR * (self.initial_energy + rig.work_in()) + 1e-9:
             raise DivergenceError(
                 f'solver diverged at t = {self.time_s:.4f} s: energy {energy:.4g} J is over '

@@ -3,9 +3,9 @@ arrays: the net's markers and the blocks' states.
 
 Building a MarkerArray of rclpy objects costs one Python object per vertex and colour, and
 serialising it walks them again: at the default rates that cost as much as the solver. Here
-the same bytes come from whole arrays (`test/test_cdr.py` checks them against
-rclpy's `serialize_message`, byte for byte). Publishers take the bytes as they are, and the
-run log stores them.
+the same messages come from whole arrays (`test/test_cdr.py`: rclpy's deserializer reads them
+back as the messages rclpy would have built; only the padding bytes, which rclpy leaves
+uninitialised, differ). Publishers take the bytes as they are, and the run log stores them.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import numpy as np
 
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little-endian
 IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # position xyz, orientation xyzw
+ZERO_COVARIANCE = np.zeros(36)
 
 
 class Writer:
@@ -143,9 +144,9 @@ def odometry(stamp: tuple[int, int], frame_id: str, child_frame_id: str, pose: n
     w.header(stamp, frame_id)
     w.string(child_frame_id)
     w.f64(pose)
-    w.f64(np.zeros(36))
+    w.f64(ZERO_COVARIANCE)
     w.f64(twist)
-    w.f64(np.zeros(36))
+    w.f64(ZERO_COVARIANCE)
     return w.bytes()
 
 

@@ -57,7 +57,7 @@ def type_name(msg) -> str:
 
 def stamp(time_s: float) -> Time:
     """A ROS time from seconds, rounded to the nearest nanosecond (carrying into sec)."""
-    sec, nanosec = divmod(int(round(time_s * 1e9)), 1_000_000_000)
+    sec, nanosec = _stamp(time_s)
     return Time(sec=sec, nanosec=nanosec)
 
 
@@ -67,8 +67,8 @@ def clock(time_s: float) -> Clock:
 
 
 def _stamp(time_s: float) -> tuple[int, int]:
-    t = stamp(time_s)
-    return t.sec, t.nanosec
+    """(sec, nanosec) of `time_s`, rounded to the nearest nanosecond."""
+    return divmod(int(round(time_s * 1e9)), 1_000_000_000)
 
 
 def _tension_colours(tension: np.ndarray, scale_n: float) -> np.ndarray:
@@ -156,12 +156,12 @@ def block_messages(model: NetModel, x: np.ndarray, v: np.ndarray, tension: np.nd
     twists = np.zeros((len(bx), 6))
     twists[:, 0:3] = bv
     speed, towing = np.linalg.norm(bv, axis=1), towing_tension(model, tension)
+    names = BLOCK_FRAMES[:len(bx)]
     return BlockMessages(
         cdr.pose_array(when, FRAME_ID, poses),
-        [cdr.odometry(when, FRAME_ID, name, poses[k], twists[k])
-         for k, name in enumerate(BLOCK_FRAMES[:len(bx)])],
-        cdr.joint_state(when, FRAME_ID, BLOCK_FRAMES[:len(bx)], np.linalg.norm(bx, axis=1),
-                        speed, towing), speed, towing)
+        [cdr.odometry(when, FRAME_ID, name, poses[k], twists[k]) for k, name in enumerate(names)],
+        cdr.joint_state(when, FRAME_ID, names, np.linalg.norm(bx, axis=1), speed, towing),
+        speed, towing)
 
 
 def towing_tension(model: NetModel, tension: np.ndarray) -> np.ndarray:

@@ -269,19 +269,17 @@ class CaptureNode(Node):
             markers = ros_messages.net_markers(
                 s.model, s.x, s.tension, s.boxes if targeted else None,
                 s.tstate if targeted else None, n.tension_scale_n)
+            line, tether = s.rig.line_points(s.x), s.rig.tether_ends(s.x)
             markers += ros_messages.rig_markers(
-                n.tension_scale_n, line=s.rig.line_points(s.x),
-                line_tension_n=s.rig.line_tension_n, tether=s.rig.tether_ends(s.x),
-                tether_tension_n=s.rig.tether_tension_n,
+                n.tension_scale_n, line=line, line_tension_n=s.rig.line_tension_n,
+                tether=tether, tether_tension_n=s.rig.tether_tension_n,
                 chaser=s.rig.chaser if s.rig.tether is not None else None,
-                chaser_size_m=self.run.cfg.chaser.size_m)
+                chaser_size_m=run.cfg.chaser.size_m)
             self._emit_serialised(self.pub_markers, ros_messages.markers_message(markers, t),
                                   ros_messages.MARKER_ARRAY)
             if self.live is not None:
-                tether = s.rig.tether_ends(s.x)
                 self.live.publish(t, s.x, s.tension, s.tstate if targeted else None,
-                                  closing_line=s.rig.line_points(s.x),
-                                  lines=() if tether is None else (tether,))
+                                  closing_line=line, lines=() if tether is None else (tether,))
         if self._due('blocks', n.blocks_rate_hz, now, force):
             blocks = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
             self._emit_serialised(self.pub_poses, blocks.poses, ros_messages.POSE_ARRAY)
