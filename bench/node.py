@@ -5,8 +5,9 @@ states at 100 Hz: the real-time factor held at a target of 1 over WINDOW_S of wa
 /clock), the CPU time the node used and where its wall time went (`wall_fraction`: solver,
 building messages, publishing, logging, idle, from its diagnostics); the largest factor it
 sustains (target 0 = as fast as possible) against the factor `tethernet simulate` reaches
-over the same simulated span; and the time from process start to the first marker (warm
-numba cache). Rows with
+over the same simulated span; the rates at which markers, block states and ticks (/clock,
+one a tick) arrived at a subscriber (`received_hz`); and the time from process start to the
+first marker (warm numba cache). Rows with
 `live_view: true` run the same with the Foxglove live view on and a WebSocket client
 subscribed to every channel (so the node encodes every scene): their CPU time against the
 row without it is the live view's cost, as a fraction of the step budget (one CPU second per
@@ -28,6 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
@@ -119,12 +121,15 @@ def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
         first_marker_s = time.perf_counter() - start
         clock = client.subscribe(Clock, '/clock')
         diagnostics = client.subscribe(DiagnosticArray, '/diagnostics')
+        blocks = client.subscribe(JointState, f'{NODE}/blocks/state')
         client.call(Trigger, f'{NODE}/launch')
         clock.wait_for(lambda m: m and _sim(m[-1]) > 0.0, timeout=30.0)
         cpu0, wall0, sim0 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
         parts0 = _wall_parts(diagnostics.latest(timeout=10.0))
+        counts0 = [len(c.messages) for c in (markers, blocks, clock)]
         time.sleep(WINDOW_S)  # the measurement window
         cpu1, wall1, sim1 = _cpu_s(proc.proc.pid), time.perf_counter(), _sim(clock.latest())
+        counts1 = [len(c.messages) for c in (markers, blocks, clock)]
         parts1 = _wall_parts(diagnostics.latest(timeout=10.0))
         wall = wall1 - wall0
         share = {part: (parts1[part] - parts0[part]) / wall for part in parts0}
@@ -133,7 +138,9 @@ def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
                 'live_view': live, 'live_messages_received': len(received),
                 'real_time_factor_achieved': (sim1 - sim0) / wall,
                 'sim_s_covered': [sim0, sim1], 'cpu_s_per_wall_s': (cpu1 - cpu0) / wall,
-                'wall_fraction': share, 'start_to_first_marker_s': first_marker_s}
+                'wall_fraction': share, 'start_to_first_marker_s': first_marker_s,
+                'received_hz': {name: (b - a) / wall for name, a, b in
+                                zip(('markers', 'blocks_state', 'ticks'), counts0, counts1)}}
     finally:
         stop.set()
         client.close()

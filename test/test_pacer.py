@@ -1,7 +1,7 @@
 """The node's real-time pacing, fed with made-up wall-clock readings (no DDS, no clock)."""
 import pytest
 
-from tethernet_ros.ros.pacer import FAST_TICK_S, MAX_TICK_SIM_S, Pacer
+from tethernet_ros.ros.pacer import FAST_TICK_S, MAX_TICK_SIM_S, Pacer, RateSchedule
 
 DT, PERIOD = 1e-3, 0.01
 
@@ -54,3 +54,35 @@ def test_overruns_and_the_achieved_factor_window():
         p.took(now, n, 0.02 if k >= 58 else 0.001, sim, 1.0, PERIOD, DT)
     assert p.overruns == 2  # ticks whose stepping took longer than the period
     assert p.achieved() == pytest.approx(1.0)  # only the last WINDOW_S counts
+
+
+def _ticks(rate_hz: float, seconds: float, jitter: float, seed: int = 0):
+    """Tick times at `rate_hz`, each off its slot by up to +-jitter of a period (seeded)."""
+    import random
+    rng = random.Random(seed)
+    period = 1.0 / rate_hz
+    return [100.0 + k * period + rng.uniform(-jitter, jitter) * period
+            for k in range(int(seconds * rate_hz))]
+
+
+@pytest.mark.parametrize('jitter', [0.1, 0.3, 0.4])
+def test_topics_go_out_at_their_rates_on_a_jittery_timer(jitter):
+    s = RateSchedule()
+    ticks = _ticks(100.0, 10.0, jitter)
+    sent = {name: sum(s.due(name, rate, t, PERIOD) for t in ticks)
+            for name, rate in (('blocks', 100.0), ('markers', 30.0), ('diagnostics', 2.0))}
+    assert sent['blocks'] == len(ticks)  # a topic at the timer's rate: every tick
+    assert abs(sent['markers'] - 300) <= 1
+    assert abs(sent['diagnostics'] - 20) <= 1
+
+
+def test_a_stalled_timer_does_not_burst_and_out_of_turn_restarts_the_slots():
+    s = RateSchedule()
+    assert s.due('m', 30.0, 0.0, PERIOD)
+    assert not s.due('m', 30.0, 0.01, PERIOD)
+    assert s.due('m', 30.0, 5.0, PERIOD)           # after a 5 s stall: once,
+    assert not s.due('m', 30.0, 5.01, PERIOD)      # not the 150 slots it missed
+    assert s.due('m', 30.0, 5.03, PERIOD)          # then on its slots, a tick early at most
+    s.sent('m', 30.0, 5.05)                        # forced out of turn
+    assert not s.due('m', 30.0, 5.07, PERIOD)
+    assert s.due('m', 30.0, 5.05 + 1 / 30, PERIOD)

@@ -38,7 +38,7 @@ from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.model import N_BLOCKS
 from tethernet_ros.ros import messages as ros_messages
-from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer
+from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
@@ -101,7 +101,7 @@ class CaptureNode(Node):
                               run.solver.boxes if run.target is not None else None,
                               tension_scale_n=cfg.node.tension_scale_n)
         self.pacer = Pacer()
-        self._last_pub: dict[str, float] = {}
+        self._schedule = RateSchedule()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._publish_all(force=True)
 
@@ -252,10 +252,10 @@ class CaptureNode(Node):
 
     # -- publishing -----------------------------------------------------------------------
     def _due(self, name: str, rate_hz: float, now: float, force: bool) -> bool:
-        if force or now - self._last_pub.get(name, -1e9) >= 1.0 / rate_hz:
-            self._last_pub[name] = now
+        if force:
+            self._schedule.sent(name, rate_hz, now)
             return True
-        return False
+        return self._schedule.due(name, rate_hz, now, 1.0 / self.cfg.node.step_rate_hz)
 
     def _publish_all(self, *, force: bool, now: float | None = None, clock: bool = True) -> None:
         """/clock (unless not `clock`) and every topic due at its rate (all if `force`)."""

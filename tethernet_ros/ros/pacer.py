@@ -56,3 +56,34 @@ class Pacer:
             return 0.0
         (w0, s0), (w1, s1) = self._window[0], self._window[-1]
         return (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
+
+
+class RateSchedule:
+    """When each topic is due at its rate, on ticks that come at the timer's period with jitter.
+
+    A topic's publications have slots one period (1 / rate) apart, the first at its first
+    tick. A tick publishes the topic if it comes at most EARLY_TICKS of a tick period before
+    the topic's next slot: a topic at the timer's rate then goes out on every tick, whatever
+    the jitter (requiring a full period since the last publication skipped every tick that came
+    a little early: 100 Hz topics on the 100 Hz timer went out at about 64 Hz), and a slower one
+    on the tick nearest before each slot, so its mean rate is exact. A tick more than a period
+    past the slot (a stall) starts the slots anew from itself: no burst. Times in s, monotonic.
+    """
+
+    EARLY_TICKS = 0.9
+
+    def __init__(self):
+        self._next: dict[str, float] = {}
+
+    def due(self, name: str, rate_hz: float, now_s: float, tick_period_s: float) -> bool:
+        """True if `name` is due at `now_s` (its next slot is then booked)."""
+        slot = self._next.get(name, now_s)
+        if now_s < slot - self.EARLY_TICKS * tick_period_s:
+            return False
+        period = 1.0 / rate_hz
+        self._next[name] = slot + period if now_s <= slot + period else now_s + period
+        return True
+
+    def sent(self, name: str, rate_hz: float, now_s: float) -> None:
+        """`name` went out out of turn at `now_s`: its slots start anew from there."""
+        self._next[name] = now_s + 1.0 / rate_hz
