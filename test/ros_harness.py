@@ -15,14 +15,16 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 
 from tethernet_ros.interface import NODE_NAMESPACE as NODE
+from tethernet_ros.rehearsal.ros_env import claim_domain_id
 
 EXE = Path(sys.executable).parent / 'capture_node'
 _domains = itertools.count()
 
 
 def fresh_domain_id() -> int:
-    """A ROS_DOMAIN_ID of this test process's own, different for every node started."""
-    return 1 + (os.getpid() * 13 + next(_domains)) % 100
+    """A ROS_DOMAIN_ID of this test process's own, different for every node started and
+    claimed on this machine (rehearsal.ros_env), so parallel runs never cross-talk."""
+    return claim_domain_id(os.getpid() * 13 + next(_domains))
 
 
 class NodeProcess:

@@ -104,7 +104,7 @@ def run_mission(config: Path, overrides: list[str], out: Path) -> dict:
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     domain = ros_env.domain_id(env)
-    domain = 1 + os.getpid() % 100 if domain is None else domain
+    domain = ros_env.claim_domain_id(os.getpid()) if domain is None else domain
     env['ROS_DOMAIN_ID'] = str(domain)
     before = _bags(logs)
     node = subprocess.Popen([str(exe), '--ros-args', '--params-file', str(params)], env=env,

@@ -1,12 +1,16 @@
 """The ROS environment variables the tools read, checked: errors name the variable."""
 from __future__ import annotations
 
+import fcntl
+import tempfile
 from collections.abc import Mapping
+from pathlib import Path
 
 from tethernet_ros.errors import InputError
 
 DOMAIN_ID_MAX = 232  # Fast DDS: a higher domain gives port numbers above 65535
 DISCOVERY_RANGES = ('SUBNET', 'LOCALHOST', 'OFF', 'SYSTEM_DEFAULT')
+_claimed: list = []  # the lock files of the domains this process claimed (held until it exits)
 
 
 def domain_id(env: Mapping[str, str]) -> int | None:
@@ -30,3 +34,22 @@ def check(env: Mapping[str, str]) -> None:
     if raw and raw not in DISCOVERY_RANGES:
         raise InputError(f'ROS_AUTOMATIC_DISCOVERY_RANGE = {raw!r}: must be one of '
                          f'{", ".join(DISCOVERY_RANGES)}')
+
+
+def claim_domain_id(start: int) -> int:
+    """A ROS_DOMAIN_ID in [1, DOMAIN_ID_MAX] that no other process on this machine has claimed,
+    nor this one before: the first from `start` on (modulo the range) whose lock file in the
+    temporary directory this process can lock. The claim lasts as long as the process, so
+    parallel test runs, benchmarks and missions never share a domain."""
+    for k in range(DOMAIN_ID_MAX):
+        domain = 1 + (start + k) % DOMAIN_ID_MAX
+        lock = open(Path(tempfile.gettempdir()) / f'tethernet_ros_domain_{domain}.lock', 'a')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _claimed.append(lock)
+        return domain
+    raise InputError(f'every ROS_DOMAIN_ID from 1 to {DOMAIN_ID_MAX} is claimed by a process on '
+                     'this machine: set ROS_DOMAIN_ID, or stop some of them')
