@@ -100,10 +100,12 @@ def test_launch_clock_pause_resume_reset(session):
     assert all(b >= a for a, b in zip(times, times[1:]))
     # pause: the clock stops; resume: it moves again
     assert session.pause(True).success
+    # the ticks go on, the time holds: once the messages sent before the pause are in (the
+    # reply can overtake them), the clock repeats one time
+    held = _t(clock.wait_for(lambda m: len(m) >= 2 and _t(m[-1]) == _t(m[-2]) and m[-1]))
     n = len(clock.messages)
-    held = _t(clock.latest())
     time.sleep(0.5)  # a measurement window, not synchronisation
-    assert len(clock.messages) > n and _t(clock.latest()) == held
+    assert len(clock.messages) > n and all(_t(m) == held for m in clock.messages[n:])
     assert session.pause(False).success
     clock.wait_for(lambda m: _t(m[-1]) > held + 0.1)
     # reset: back to idle at t = 0
