@@ -302,6 +302,14 @@ def target_contact(net, state, target, dt, time_s):
             for a in range(3):
                 corners[b, k, a] = (centre[a] + r[a, 0] * loc0 + r[a, 1] * loc1
                                     + r[a, 2] * loc2)
+    half_edges = np.empty((nb, 12))
+    for b in range(nb):
+        for k in range(12):
+            ca = EDGES[k, 0]
+            cb = EDGES[k, 1]
+            half_edges[b, k] = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
+                                               + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
+                                               + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
     local = np.empty((n, 3))   # the nodes in the current box's frame, from its centre
     p = np.empty(3)
     q = np.empty(3)
@@ -324,9 +332,17 @@ def target_contact(net, state, target, dt, time_s):
             o1 = max(abs(local[i, 1]) - hb1, 0.0)
             o2 = max(abs(local[i, 2]) - hb2, 0.0)
             lim = reach + node_radius[i] + slack
-            if o0 * o0 + o1 * o1 + o2 * o2 > lim * lim:
+            outside_sq = o0 * o0 + o1 * o1 + o2 * o2
+            if outside_sq > lim * lim:
                 continue
             d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
+            bvx = velocity[0] + w_vec[1] * d2 - w_vec[2] * d1
+            bvy = velocity[1] + w_vec[2] * d0 - w_vec[0] * d2
+            bvz = velocity[2] + w_vec[0] * d1 - w_vec[1] * d0
+            rvx, rvy, rvz = v[i, 0] - bvx, v[i, 1] - bvy, v[i, 2] - bvz
+            if outside_sq > 0.0 and (math.sqrt(outside_sq) - node_radius[i]
+                                     > _pushing_gap(rvx * rvx + rvy * rvy + rvz * rvz, dt)):
+                continue
             inside = True
             for a in range(3):
                 p[a] = local[i, a]
@@ -352,13 +368,12 @@ def target_contact(net, state, target, dt, time_s):
             nx = r[0, 0] * ln[0] + r[0, 1] * ln[1] + r[0, 2] * ln[2]
             ny = r[1, 0] * ln[0] + r[1, 1] * ln[1] + r[1, 2] * ln[2]
             nz = r[2, 0] * ln[0] + r[2, 1] * ln[1] + r[2, 2] * ln[2]
-            bvx = velocity[0] + w_vec[1] * d2 - w_vec[2] * d1
-            bvy = velocity[1] + w_vec[2] * d0 - w_vec[0] * d2
-            bvz = velocity[2] + w_vec[0] * d1 - w_vec[1] * d0
+            gap = dist - node_radius[i]
+            if gap + dt * (rvx * nx + rvy * ny + rvz * nz) >= 0.0:
+                continue  # _impulse's own test: it would not push
             nodes[0] = i
             weights[0] = 1.0
-            hit = (point(x, i), (nx, ny, nz), dist - node_radius[i],
-                   (v[i, 0] - bvx, v[i, 1] - bvy, v[i, 2] - bvz))
+            hit = (point(x, i), (nx, ny, nz), gap, (rvx, rvy, rvz))
             jn = _impulse(v, inv_mass, nodes, weights, 1, hit, body, dt)
             if jn > 0.0:
                 total_jn += jn
@@ -369,15 +384,28 @@ def target_contact(net, state, target, dt, time_s):
             i = elem_i[e]
             j = elem_j[e]
             lim = reach + elem_radius[e] + slack
-            lo0 = min(local[i, 0], local[j, 0]) - lim
-            hi0 = max(local[i, 0], local[j, 0]) + lim
-            lo1 = min(local[i, 1], local[j, 1]) - lim
-            hi1 = max(local[i, 1], local[j, 1]) + lim
-            lo2 = min(local[i, 2], local[j, 2]) - lim
-            hi2 = max(local[i, 2], local[j, 2]) + lim
-            if (lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2
-                    or hi2 < -hb2):
+            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, lim)
+            if lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2 or hi2 < -hb2:
                 continue
+            # the segment's velocity relative to the box is a convex combination of its
+            # nodes': none of its points can push from a gap beyond the larger node's
+            # _pushing_gap (until an impulse changes the velocities: then back to `lim`)
+            tight = elem_radius[e] + slack + _pushing_gap(
+                max(_relative_speed_sq(x, v, i, centre, velocity, w_vec),
+                    _relative_speed_sq(x, v, j, centre, velocity, w_vec)), dt)
+            if tight < lim:
+                lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, tight)
+                if (lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2
+                        or hi2 < -hb2):
+                    continue
+            # an edge lies at +-h on two axes: the grown box must reach such planes on two
+            planes = ((lo0 <= -hb0 <= hi0 or lo0 <= hb0 <= hi0)
+                      + (lo1 <= -hb1 <= hi1 or lo1 <= hb1 <= hi1)
+                      + (lo2 <= -hb2 <= hi2 or lo2 <= hb2 <= hi2))
+            if planes < 2:
+                continue
+            seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                            + (x[j, 2] - x[i, 2]) ** 2)
             for k in range(12):
                 ca = EDGES[k, 0]
                 cb = EDGES[k, 1]
@@ -392,12 +420,8 @@ def target_contact(net, state, target, dt, time_s):
                     continue
                 if varying != 4 and (e2 < lo2 or e2 > hi2):
                     continue
-                seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
-                                + (x[j, 2] - x[i, 2]) ** 2)
                 # bounding spheres of segment and edge
-                half_edge = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
-                                            + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
-                                            + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
+                half_edge = half_edges[b, k]
                 mx = 0.5 * (x[i, 0] + x[j, 0] - corners[b, ca, 0] - corners[b, cb, 0])
                 my = 0.5 * (x[i, 1] + x[j, 1] - corners[b, ca, 1] - corners[b, cb, 1])
                 mz = 0.5 * (x[i, 2] + x[j, 2] - corners[b, ca, 2] - corners[b, cb, 2])
@@ -435,11 +459,14 @@ def target_contact(net, state, target, dt, time_s):
                 weights[0] = 1 - s
                 weights[1] = s
                 hit = ((px, py, pz), (nx, ny, nz), dist - elem_radius[e], (rvx, rvy, rvz))
+                if hit[2] + dt * (rvx * nx + rvy * ny + rvz * nz) >= 0.0:
+                    continue  # _impulse's own test: it would not push
                 jn = _impulse(v, inv_mass, nodes, weights, 2, hit, body, dt)
                 if jn > 0.0:
                     total_jn += jn
                     _note_contact(events, kind, time_s, (px, py, pz))
                     touched_body |= kind == BODY
+                    lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, lim)
     if touched_body:
         if events[E_LAST_BODY] < 0.0 or time_s - events[E_LAST_BODY] > STREAK_GAP_S:
             events[E_STREAK_START] = time_s
@@ -451,6 +478,33 @@ def target_contact(net, state, target, dt, time_s):
     force = total_jn / dt
     if force > events[E_PEAK_FORCE]:
         events[E_PEAK_FORCE] = force
+
+
+@njit(cache=True, boundscheck=False)
+def _grown(local, i, j, lim):
+    """(lo0, hi0, lo1, hi1, lo2, hi2): the box-frame bounding box of nodes i and j grown by
+    `lim` (m)."""
+    return (min(local[i, 0], local[j, 0]) - lim, max(local[i, 0], local[j, 0]) + lim,
+            min(local[i, 1], local[j, 1]) - lim, max(local[i, 1], local[j, 1]) + lim,
+            min(local[i, 2], local[j, 2]) - lim, max(local[i, 2], local[j, 2]) + lim)
+
+
+@njit(cache=True, boundscheck=False)
+def _relative_speed_sq(x, v, i, centre, velocity, w_vec):
+    """|v_i - (V + omega x (x_i - c))|^2: node i's speed relative to the box point there."""
+    d0, d1, d2 = x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2]
+    rvx = v[i, 0] - (velocity[0] + w_vec[1] * d2 - w_vec[2] * d1)
+    rvy = v[i, 1] - (velocity[1] + w_vec[2] * d0 - w_vec[0] * d2)
+    rvz = v[i, 2] - (velocity[2] + w_vec[0] * d1 - w_vec[1] * d0)
+    return rvx * rvx + rvy * rvy + rvz * rvz
+
+
+@njit(cache=True, boundscheck=False)
+def _pushing_gap(speed_sq, dt):
+    """The largest gap (m) from which a contact with relative speed sqrt(speed_sq) can push:
+    _impulse pushes only if gap + dt v_n < 0, so gap < dt |v_rel|; the relative 1e-6 and the
+    absolute 1e-12 m cover the rounding of v_n and of the gap."""
+    return dt * math.sqrt(speed_sq) * (1.0 + 1e-6) + 1e-12
 
 
 @njit(cache=True, boundscheck=False)
