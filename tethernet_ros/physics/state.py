@@ -129,24 +129,59 @@ class TargetType(types.StructRef):
 
 
 class Target(structref.StructRefProxy):
-    """The rigid target: its state as views into one array, its parameters, boxes, events."""
+    """The rigid target: its state as views into one array, its parameters, boxes, events,
+    and the bounds its contact kernel carries from step to step."""
 
     def __new__(cls, position, velocity, quaternion, angular_momentum, params, boxes,
-                events):
+                events, cull=None):
         """Position (3,) m, velocity (3,) m/s, quaternion (4,), angular_momentum (3,)
         kg m^2/s: views into one state array (target.target_state); params (N_TPARAMS,),
-        boxes (nb, N_BOX), events (N_EVENTS,): the layouts of target.py."""
+        boxes (nb, N_BOX), events (N_EVENTS,): the layouts of target.py; cull, a
+        TargetCull (a new, empty one by default: the kernel sizes it)."""
         return _new_target(position, velocity, quaternion, angular_momentum, params, boxes,
-                           events)
+                           events, TargetCull() if cull is None else cull)
 
 
 _define(Target, TargetType, ('position', 'velocity', 'quaternion', 'angular_momentum',
-                             'params', 'boxes', 'events'))
+                             'params', 'boxes', 'events', 'cull'))
 
 
 @njit(cache=True)
 def _new_target(*fields):
     return Target(*fields)
+
+
+@structref.register
+class TargetCullType(types.StructRef):
+    """The numba type of TargetCull."""
+
+    pass
+
+
+class TargetCull(structref.StructRefProxy):
+    """What target.target_contact carries from step to step to skip the far nodes and
+    segments; written (and sized, allocated on first use) by that kernel only."""
+
+    def __new__(cls):
+        """Empty: node_keys (nb, n) and elem_keys (nb, e) m, per box each node's and
+        element's lower bound on its distance plus the drift at its computation; x_prev
+        (n, 3) m and pose_prev (12,) (centre, rotation matrix) at the last step; boxes_prev
+        (nb, N_BOX) the boxes then; local (n, 3) m scratch box-frame positions, stamp (n,)
+        the box pass that wrote each; book (target.N_BOOK,): drift, validity, pass count."""
+        def empty(*shape):
+            return np.zeros(shape)
+
+        return _new_target_cull(empty(0, 0), empty(0, 0), empty(0, 3), empty(12),
+                                empty(0, 0), empty(0, 3), empty(0), empty(0))
+
+
+_define(TargetCull, TargetCullType, ('node_keys', 'elem_keys', 'x_prev', 'pose_prev',
+                                     'boxes_prev', 'local', 'stamp', 'book'))
+
+
+@njit(cache=True)
+def _new_target_cull(*fields):
+    return TargetCull(*fields)
 
 
 @structref.register

@@ -37,6 +37,10 @@ N_TPARAMS = 6
 E_FIRST_CONTACT, E_FIRST_WING, E_WING_X, E_WING_Y, E_WING_Z = 0, 1, 2, 3, 4
 E_STREAK_START, E_LAST_BODY, E_LONGEST_STREAK, E_PEAK_FORCE, E_BODY_STEPS = 5, 6, 7, 8, 9
 N_EVENTS = 10
+# target.cull's book layout (float64[N_BOOK]): the drift (m), 1 if the bounds hold, the
+# count of box passes
+K_DRIFT, K_VALID, K_PASS = 0, 1, 2
+N_BOOK = 3
 STREAK_GAP_S = 0.02  # body contact is "continuous" across gaps shorter than this
 
 # the 12 edges of a box as pairs of corner indices; corner k has signs from its bits
@@ -252,19 +256,25 @@ def target_contact(net, state, target, dt, time_s):
     velocities and the target's state; contact events recorded at `time_s`.
 
     Culling (docs/model.md, contact): `margin` bounds how much closer any tether point and
-    box point can get within the step. Each node is taken into each box's frame once; a node
-    is tested against the faces only if it is within its radius plus the margin of the box,
-    a segment against an edge only if its box-frame bounding box, grown by its radius plus
-    the margin, contains the edge's line in the two axes across the edge and overlaps its
-    span along it (a point of the segment that near the edge lies in that box). Both tests
-    are conservative, so the contacts, their order and the impulses are those of testing
-    every node and segment.
+    box point can get within the step. target.cull carries, per box, a lower bound on each
+    node's and each segment's distance to the box, lowered every step by the drift: the
+    largest displacement of a node relative to the target's centre plus what the rotation
+    moved any box point (both measured from the last step's positions, so any change made
+    between steps is seen). A node or segment is looked at only when its bound is within its
+    radius plus the margin; only then is a node taken into the box's frame and its bound
+    renewed. A node is tested against the faces only if it is within its radius plus the
+    margin of the box, a segment against an edge only if its box-frame bounding box, grown by
+    its radius plus the margin, contains the edge's line in the two axes across the edge and
+    overlaps its span along it (a point of the segment that near the edge lies in that box);
+    with the margin narrowed, for both, to the gap from which their relative velocity can
+    push (`_pushing_gap`). All these tests are conservative, so the contacts, their order
+    and the impulses are those of testing every node and segment.
     """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j = net.inv_mass, net.elem_i, net.elem_j
     elem_radius, node_radius = net.elem_radius, net.node_radius
     centre, velocity, tparams = target.position, target.velocity, target.params
-    boxes, events = target.boxes, target.events
+    boxes, events, cull = target.boxes, target.events, target.cull
     c0, c1, c2 = centre[0], centre[1], centre[2]
     r = rotation(target.quaternion)
     inv_i = inverse_inertia_world(r, tparams)
@@ -284,13 +294,18 @@ def target_contact(net, state, target, dt, time_s):
         if (x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2 < far * far:
             any_near = True
             break
+    nb = boxes.shape[0]
+    _size_cull(cull, nb, n, elem_i.shape[0], N_BOX)
+    book = cull.book
     if not any_near:
+        book[K_VALID] = 0.0
         return
+    drift = _drift(cull, x, centre, r, boxes, tparams[T_BOUND])
+    node_keys, elem_keys, local, stamp = cull.node_keys, cull.elem_keys, cull.local, cull.stamp
     nodes = np.empty(2, np.int64)
     weights = np.empty(2)
     total_jn = 0.0
     touched_body = False
-    nb = boxes.shape[0]
     corners = np.empty((nb, 8, 3))
     for b in range(nb):
         o0, o1, o2 = boxes[b, B_CENTRE], boxes[b, B_CENTRE + 1], boxes[b, B_CENTRE + 2]
@@ -310,7 +325,6 @@ def target_contact(net, state, target, dt, time_s):
             half_edges[b, k] = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
                                                + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
                                                + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
-    local = np.empty((n, 3))   # the nodes in the current box's frame, from its centre
     p = np.empty(3)
     q = np.empty(3)
     ln = np.empty(3)
@@ -319,20 +333,17 @@ def target_contact(net, state, target, dt, time_s):
     for b in range(nb):
         kind = boxes[b, B_KIND]
         hb0, hb1, hb2 = boxes[b, B_HALF], boxes[b, B_HALF + 1], boxes[b, B_HALF + 2]
-        for i in range(n):
-            d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
-            for a in range(3):
-                local[i, a] = (r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2
-                               - boxes[b, B_CENTRE + a])
+        box_pass = book[K_PASS] + 1.0  # marks the nodes taken into this box's frame
+        book[K_PASS] = box_pass
         # nodes against faces
         for i in range(n):
             if inv_mass[i] == 0.0:
                 continue
-            o0 = max(abs(local[i, 0]) - hb0, 0.0)
-            o1 = max(abs(local[i, 1]) - hb1, 0.0)
-            o2 = max(abs(local[i, 2]) - hb2, 0.0)
             lim = reach + node_radius[i] + slack
-            outside_sq = o0 * o0 + o1 * o1 + o2 * o2
+            if node_keys[b, i] - drift > lim:
+                continue
+            outside_sq = _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift,
+                                   box_pass)
             if outside_sq > lim * lim:
                 continue
             d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
@@ -384,8 +395,24 @@ def target_contact(net, state, target, dt, time_s):
             i = elem_i[e]
             j = elem_j[e]
             lim = reach + elem_radius[e] + slack
+            if elem_keys[b, e] - drift > lim:
+                continue
+            # distance to a convex box is 1-Lipschitz: the segment is no nearer to it than
+            # half the sum of its ends' bounds less its length
+            ends = node_keys[b, i] + node_keys[b, j] - 2.0 * (drift + lim + slack)
+            seg_sq = ((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                      + (x[j, 2] - x[i, 2]) ** 2)
+            if ends > 0.0 and ends * ends > seg_sq:
+                elem_keys[b, e] = 0.5 * (ends - math.sqrt(seg_sq)) + lim + drift
+                continue
+            if stamp[i] != box_pass:
+                _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift,
+                          box_pass)
+            if stamp[j] != box_pass:
+                _localize(local, stamp, node_keys, b, j, x, centre, r, boxes, drift,
+                          box_pass)
             lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, lim)
-            if lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2 or hi2 < -hb2:
+            if not _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
                 continue
             # the segment's velocity relative to the box is a convex combination of its
             # nodes': none of its points can push from a gap beyond the larger node's
@@ -395,17 +422,9 @@ def target_contact(net, state, target, dt, time_s):
                     _relative_speed_sq(x, v, j, centre, velocity, w_vec)), dt)
             if tight < lim:
                 lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, tight)
-                if (lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2
-                        or hi2 < -hb2):
+                if not _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
                     continue
-            # an edge lies at +-h on two axes: the grown box must reach such planes on two
-            planes = ((lo0 <= -hb0 <= hi0 or lo0 <= hb0 <= hi0)
-                      + (lo1 <= -hb1 <= hi1 or lo1 <= hb1 <= hi1)
-                      + (lo2 <= -hb2 <= hi2 or lo2 <= hb2 <= hi2))
-            if planes < 2:
-                continue
-            seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
-                            + (x[j, 2] - x[i, 2]) ** 2)
+            seg = math.sqrt(seg_sq)
             for k in range(12):
                 ca = EDGES[k, 0]
                 cb = EDGES[k, 1]
@@ -478,6 +497,89 @@ def target_contact(net, state, target, dt, time_s):
     force = total_jn / dt
     if force > events[E_PEAK_FORCE]:
         events[E_PEAK_FORCE] = force
+
+
+@njit(cache=True, boundscheck=False)
+def _size_cull(cull, nb, n, ne, n_box):
+    """Allocate the arrays of target.cull for nb boxes, n nodes, ne elements (invalid) unless
+    they have those sizes."""
+    keys = cull.node_keys
+    if (cull.book.shape[0] == N_BOOK and keys.shape[0] == nb and keys.shape[1] == n
+            and cull.elem_keys.shape[1] == ne):
+        return
+    cull.node_keys = np.empty((nb, n))
+    cull.elem_keys = np.empty((nb, ne))
+    cull.x_prev = np.empty((n, 3))
+    cull.boxes_prev = np.empty((nb, n_box))
+    cull.local = np.empty((n, 3))
+    cull.stamp = np.full(n, -1.0)
+    cull.book = np.zeros(N_BOOK)
+
+
+@njit(cache=True, boundscheck=False)
+def _drift(cull, x, centre, r, boxes, bound):
+    """The drift (m) now: its value at the last step plus the largest displacement of a node
+    relative to the target's centre since then plus |R - R_prev|_F `bound`, what the rotation
+    can have moved a box point (each bound lowered by it stays a lower bound). Starts afresh
+    (every bound unknown, drift 0) if the bounds are invalid, the boxes changed or the drift
+    is large enough to cost its keys precision. Stores this step's positions."""
+    book, x_prev, pose = cull.book, cull.x_prev, cull.pose_prev
+    fresh = book[K_VALID] == 0.0 or book[K_DRIFT] > 1e3
+    for b in range(boxes.shape[0]):
+        for k in range(boxes.shape[1]):
+            fresh |= cull.boxes_prev[b, k] != boxes[b, k]
+            cull.boxes_prev[b, k] = boxes[b, k]
+    if fresh:
+        cull.node_keys[:] = -np.inf
+        cull.elem_keys[:] = -np.inf
+        book[K_DRIFT] = 0.0
+        book[K_VALID] = 1.0
+    else:
+        m0, m1, m2 = centre[0] - pose[0], centre[1] - pose[1], centre[2] - pose[2]
+        top = 0.0
+        for i in range(x.shape[0]):
+            x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+            top = max(top, (x0 - x_prev[i, 0] - m0) ** 2 + (x1 - x_prev[i, 1] - m1) ** 2
+                      + (x2 - x_prev[i, 2] - m2) ** 2)
+            x_prev[i, 0], x_prev[i, 1], x_prev[i, 2] = x0, x1, x2
+        turn = 0.0
+        for a in range(3):
+            for c in range(3):
+                turn += (r[a, c] - pose[3 + 3 * a + c]) ** 2
+        book[K_DRIFT] += (math.sqrt(top) + math.sqrt(turn) * bound) * (1.0 + 1e-9) + 1e-12
+    if fresh:
+        x_prev[:] = x
+    for a in range(3):
+        pose[a] = centre[a]
+        for c in range(3):
+            pose[3 + 3 * a + c] = r[a, c]
+    return book[K_DRIFT]
+
+
+@njit(cache=True, boundscheck=False)
+def _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift, box_pass):
+    """Node i into box b's frame (`local`, from the box centre), stamped with `box_pass`,
+    its bound in `node_keys` renewed; returns the square of its distance outside the box
+    (m^2). The arrays are target.cull's, passed in: reading them from the container here
+    would cost reference counting on every call."""
+    d0, d1, d2 = x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2]
+    outside_sq = 0.0
+    for a in range(3):
+        local[i, a] = r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2 - boxes[b, B_CENTRE + a]
+        outside_sq += max(abs(local[i, a]) - boxes[b, B_HALF + a], 0.0) ** 2
+    stamp[i] = box_pass
+    node_keys[b, i] = math.sqrt(outside_sq) - 1e-9 + drift
+    return outside_sq
+
+
+@njit(cache=True, boundscheck=False)
+def _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
+    """True if the box [lo, hi] overlaps the box of half extents hb and reaches, on two
+    axes, a plane at +-hb: an edge lies at +-hb on two axes."""
+    if lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2 or hi2 < -hb2:
+        return False
+    return ((lo0 <= -hb0 <= hi0 or lo0 <= hb0 <= hi0) + (lo1 <= -hb1 <= hi1 or lo1 <= hb1 <= hi1)
+            + (lo2 <= -hb2 <= hi2 or lo2 <= hb2 <= hi2)) >= 2
 
 
 @njit(cache=True, boundscheck=False)
