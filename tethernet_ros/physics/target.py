@@ -195,7 +195,7 @@ def integrate_target(target, dt):
     quaternion[3] = nz / norm
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     """One speculative contact between a tether point and the target; returns j_n (N s).
 
@@ -203,8 +203,9 @@ def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     (point, normal, gap, relative velocity), 3-tuples but the gap (m). body: the target's
     (centre, velocity, angular momentum, params, world inverse inertia, angular velocity),
     built once per step (arrays from the structref or fresh per impulse would cost reference
-    counting or an allocation on every impulse). Updates v and the target's velocity,
-    angular momentum and angular velocity.
+    counting or an allocation on every impulse; so would a call: it is inlined, as are the
+    small helpers of target_contact). Updates v and the target's velocity, angular momentum
+    and angular velocity.
     """
     centre, velocity, momentum, tparams, inv_i, w_vec = body
     (px, py, pz), (nx, ny, nz), gap, (rvx, rvy, rvz) = contact
@@ -556,7 +557,7 @@ def _drift(cull, x, centre, r, boxes, bound):
     return book[K_DRIFT]
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift, box_pass):
     """Node i into box b's frame (`local`, from the box centre), stamped with `box_pass`,
     its bound in `node_keys` renewed; returns the square of its distance outside the box
@@ -572,7 +573,7 @@ def _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift, box_pas
     return outside_sq
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
     """True if the box [lo, hi] overlaps the box of half extents hb and reaches, on two
     axes, a plane at +-hb: an edge lies at +-hb on two axes."""
@@ -582,7 +583,7 @@ def _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
             + (lo2 <= -hb2 <= hi2 or lo2 <= hb2 <= hi2)) >= 2
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _grown(local, i, j, lim):
     """(lo0, hi0, lo1, hi1, lo2, hi2): the box-frame bounding box of nodes i and j grown by
     `lim` (m)."""
@@ -591,7 +592,7 @@ def _grown(local, i, j, lim):
             min(local[i, 2], local[j, 2]) - lim, max(local[i, 2], local[j, 2]) + lim)
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _relative_speed_sq(x, v, i, centre, velocity, w_vec):
     """|v_i - (V + omega x (x_i - c))|^2: node i's speed relative to the box point there."""
     d0, d1, d2 = x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2]
@@ -601,7 +602,7 @@ def _relative_speed_sq(x, v, i, centre, velocity, w_vec):
     return rvx * rvx + rvy * rvy + rvz * rvz
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _pushing_gap(speed_sq, dt):
     """The largest gap (m) from which a contact with relative speed sqrt(speed_sq) can push:
     _impulse pushes only if gap + dt v_n < 0, so gap < dt |v_rel|; the relative 1e-6 and the
@@ -609,13 +610,13 @@ def _pushing_gap(speed_sq, dt):
     return dt * math.sqrt(speed_sq) * (1.0 + 1e-6) + 1e-12
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _corner(corners, b, k):
     """Corner k of box b as a tuple (no array view)."""
     return corners[b, k, 0], corners[b, k, 1], corners[b, k, 2]
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _in_edge_region(d, r, box, ca, cb):
     """True if the point d (relative to the target centre, launcher frame) lies outside (or
     on) both faces of `box` (a row of boxes) that meet at the edge from corner ca to corner
@@ -632,7 +633,7 @@ def _in_edge_region(d, r, box, ca, cb):
     return True
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _note_contact(events, kind, time_s, where):
     if events[E_FIRST_CONTACT] < 0.0:
         events[E_FIRST_CONTACT] = time_s
