@@ -5,7 +5,8 @@ mission (config/default.yaml) is run through CaptureRun to `AT_S` (net wrapped o
 body, closing line closed, towing); from that state, restored before every repeat,
 `kernels.advance_contact` takes `CHUNK` steps with self-contact off and target contact on, then
 off. Prints JSON: per subdivisions the median (of `REPEATS`) us per step of each and their
-difference, the cost of target contact.
+difference, the cost of target contact, in wall time and in the thread's CPU time (steadier on
+a shared machine: time spent descheduled is left out).
 """
 from __future__ import annotations
 
@@ -45,23 +46,26 @@ def row(subdivisions: int) -> dict:
         run.advance(run.stride)
     s = run.solver
     saved = [a.copy() for a in _arrays(s)]
-    us = {}
+    us, cpu_us = {}, {}
     for target_on in (True, False):
-        times = []
+        walls, cpus = [], []
         for _ in range(REPEATS):
             for a, b in zip(_arrays(s), saved):
                 a[...] = b
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             kernels.advance_contact(s._net, s._state, s._contact, s._target, s.rig.container,
                                     s.dt_s, CHUNK, s.time_s, False, target_on)
-            times.append((time.perf_counter() - t0) / CHUNK * 1e6)
-        us['target_on' if target_on else 'target_off'] = statistics.median(times)
+            cpus.append((time.thread_time() - c0) / CHUNK * 1e6)
+            walls.append((time.perf_counter() - t0) / CHUNK * 1e6)
+        key = 'target_on' if target_on else 'target_off'
+        us[key], cpu_us[key] = statistics.median(walls), statistics.median(cpus)
     for a, b in zip(_arrays(s), saved):
         a[...] = b
     return {'subdivisions': subdivisions, 'nodes': s.model.n_nodes,
             'elements': s.model.n_elements, 'dt_s': s.dt_s, 'at_s': s.time_s,
-            'state': run.state, 'us_per_step': us,
-            'target_contact_us_per_step': us['target_on'] - us['target_off']}
+            'state': run.state, 'us_per_step': us, 'cpu_us_per_step': cpu_us,
+            'target_contact_us_per_step': us['target_on'] - us['target_off'],
+            'target_contact_cpu_us_per_step': cpu_us['target_on'] - cpu_us['target_off']}
 
 
 def main() -> None:

@@ -398,8 +398,9 @@ def target_contact(net, state, target, dt, time_s):
             lim = reach + elem_radius[e] + slack
             if elem_keys[b, e] - drift > lim:
                 continue
-            # distance to a convex box is 1-Lipschitz: the segment is no nearer to it than
-            # half the sum of its ends' bounds less its length
+            # (elem_keys bound the distance to the box's edges.) Distance to the box is
+            # 1-Lipschitz: the segment is no nearer to it (so to its edges) than half the sum
+            # of its ends' bounds less its length
             ends = node_keys[b, i] + node_keys[b, j] - 2.0 * (drift + lim + slack)
             seg_sq = ((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
                       + (x[j, 2] - x[i, 2]) ** 2)
@@ -412,8 +413,11 @@ def target_contact(net, state, target, dt, time_s):
             if stamp[j] != box_pass:
                 _localize(local, stamp, node_keys, b, j, x, centre, r, boxes, drift,
                           box_pass)
-            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, lim)
-            if not _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
+            # the segment lies in its box-frame bounding box: no nearer to an edge than it
+            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, 0.0)
+            apart = math.sqrt(_edge_gap_sq(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2)) - slack
+            elem_keys[b, e] = apart + drift
+            if apart > lim:
                 continue
             # the segment's velocity relative to the box is a convex combination of its
             # nodes': none of its points can push from a gap beyond the larger node's
@@ -421,10 +425,9 @@ def target_contact(net, state, target, dt, time_s):
             tight = elem_radius[e] + slack + _pushing_gap(
                 max(_relative_speed_sq(x, v, i, centre, velocity, w_vec),
                     _relative_speed_sq(x, v, j, centre, velocity, w_vec)), dt)
-            if tight < lim:
-                lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, tight)
-                if not _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
-                    continue
+            if apart > tight:
+                continue
+            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, min(tight, lim))
             seg = math.sqrt(seg_sq)
             for k in range(12):
                 ca = EDGES[k, 0]
@@ -574,13 +577,23 @@ def _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift, box_pas
 
 
 @njit(cache=True, boundscheck=False, inline="always")
-def _near_edges(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
-    """True if the box [lo, hi] overlaps the box of half extents hb and reaches, on two
-    axes, a plane at +-hb: an edge lies at +-hb on two axes."""
-    if lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2 or hi2 < -hb2:
-        return False
-    return ((lo0 <= -hb0 <= hi0 or lo0 <= hb0 <= hi0) + (lo1 <= -hb1 <= hi1 or lo1 <= hb1 <= hi1)
-            + (lo2 <= -hb2 <= hi2 or lo2 <= hb2 <= hi2)) >= 2
+def _edge_gap_sq(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
+    """The square of the distance (m^2) from the box [lo, hi] to the nearest edge of the box
+    of half extents hb (an edge runs along one axis within +-hb, at +-hb on the two others)."""
+    s0 = _apart(lo0, hi0, -hb0, hb0)
+    s1 = _apart(lo1, hi1, -hb1, hb1)
+    s2 = _apart(lo2, hi2, -hb2, hb2)
+    p0 = min(_apart(lo0, hi0, -hb0, -hb0), _apart(lo0, hi0, hb0, hb0))
+    p1 = min(_apart(lo1, hi1, -hb1, -hb1), _apart(lo1, hi1, hb1, hb1))
+    p2 = min(_apart(lo2, hi2, -hb2, -hb2), _apart(lo2, hi2, hb2, hb2))
+    return min(s0 * s0 + p1 * p1 + p2 * p2, p0 * p0 + s1 * s1 + p2 * p2,
+               p0 * p0 + p1 * p1 + s2 * s2)
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _apart(lo, hi, a, b):
+    """The distance between the intervals [lo, hi] and [a, b]."""
+    return max(lo - b, a - hi, 0.0)
 
 
 @njit(cache=True, boundscheck=False, inline="always")
