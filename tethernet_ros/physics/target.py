@@ -258,18 +258,20 @@ def target_contact(net, state, target, dt, time_s):
 
     Culling (docs/model.md, contact): `margin` bounds how much closer any tether point and
     box point can get within the step. target.cull carries, per box, a lower bound on each
-    node's and each segment's distance to the box, lowered every step by the drift: the
-    largest displacement of a node relative to the target's centre plus what the rotation
-    moved any box point (both measured from the last step's positions, so any change made
-    between steps is seen). A node or segment is looked at only when its bound is within its
-    radius plus the margin; only then is a node taken into the box's frame and its bound
-    renewed. A node is tested against the faces only if it is within its radius plus the
-    margin of the box, a segment against an edge only if its box-frame bounding box, grown by
-    its radius plus the margin, contains the edge's line in the two axes across the edge and
-    overlaps its span along it (a point of the segment that near the edge lies in that box);
-    with the margin narrowed, for both, to the gap from which their relative velocity can
-    push (`_pushing_gap`). All these tests are conservative, so the contacts, their order
-    and the impulses are those of testing every node and segment.
+    node's distance to the box and on each segment's distance to its edges, lowered every
+    step by the drift: the largest displacement of a node relative to the target's centre
+    plus what the rotation moved any box point (both measured from the last step's
+    positions, so any change made between steps is seen). A node or segment is looked at
+    only when its bound is within its radius plus the margin; only then is a node taken into
+    the box's frame and its bound renewed (a segment's: from its nodes' bounds and length,
+    else from its box-frame bounding box). A node is tested against the faces only if it is
+    within its radius plus the margin of the box, a segment against an edge only if its
+    box-frame bounding box, grown by its radius plus the margin, contains the edge's line in
+    the two axes across the edge and overlaps its span along it (a point of the segment that
+    near the edge lies in that box); with the margin narrowed, for both, to the gap from
+    which their relative velocity can push (`_pushing_gap`). All these tests are
+    conservative, so the contacts, their order and the impulses are those of testing every
+    node and segment.
     """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j = net.inv_mass, net.elem_i, net.elem_j
