@@ -1,6 +1,5 @@
 """Target contact's carried distance bounds: an edit of the state between advances is seen."""
 
-import numpy as np
 import pytest
 
 from tethernet_ros.config import load_config
