@@ -1,6 +1,7 @@
 """Target-contact benchmark: the cost of `target_contact` per step in the dense phase.
 
-Run: python bench/target_contact.py [subdivisions ...] (default 1 2 4). For each, the default
+Run: python bench/target_contact.py [subdivisions ...] (default 1 2 4; writes
+bench/results/target_contact.json for the default). For each, the default
 mission (config/default.yaml) is run through CaptureRun to `AT_S` (net wrapped on the spinning
 body, closing line closed, towing); from that state, restored before every repeat,
 `kernels.advance_contact` takes `CHUNK` steps with self-contact off and target contact on, then
@@ -73,7 +74,10 @@ def main() -> None:
     subs = [int(a) for a in sys.argv[1:]] or [1, 2, 4]
     report = {'benchmark': 'target_contact', 'config': 'default.yaml', 'chunk_steps': CHUNK,
               'repeats': REPEATS, 'rows': [row(n) for n in subs]}
-    print(json.dumps(report, indent=2))
+    text = json.dumps(report, indent=2)
+    if not sys.argv[1:]:
+        (ROOT / 'bench/results/target_contact.json').write_text(text + '\n')
+    print(text)
 
 
 if __name__ == '__main__':
