@@ -163,8 +163,8 @@ class TargetCull(structref.StructRefProxy):
     segments; written (and sized, allocated on first use) by that kernel only."""
 
     def __new__(cls):
-        """Empty: node_keys (nb, n) and elem_keys (nb, e) m, per box each node's and
-        element's lower bound on its distance plus the drift at its computation; x_prev
+        """Empty: node_keys (nb, n) and elem_keys (nb, e) m, per box a lower bound on each
+        node's distance to it and each element's to its edges, plus the drift then; x_prev
         (n, 3) m and pose_prev (12,) (centre, rotation matrix) at the last step; boxes_prev
         (nb, N_BOX) the boxes then; local (n, 3) m scratch box-frame positions, stamp (n,)
         the box pass that wrote each; book (target.N_BOOK,): drift, validity, pass count."""
