@@ -37,6 +37,10 @@ N_TPARAMS = 6
 E_FIRST_CONTACT, E_FIRST_WING, E_WING_X, E_WING_Y, E_WING_Z = 0, 1, 2, 3, 4
 E_STREAK_START, E_LAST_BODY, E_LONGEST_STREAK, E_PEAK_FORCE, E_BODY_STEPS = 5, 6, 7, 8, 9
 N_EVENTS = 10
+# target.cull's book layout (float64[N_BOOK]): the drift (m), 1 if the bounds hold, the
+# count of box passes
+K_DRIFT, K_VALID, K_PASS = 0, 1, 2
+N_BOOK = 3
 STREAK_GAP_S = 0.02  # body contact is "continuous" across gaps shorter than this
 
 # the 12 edges of a box as pairs of corner indices; corner k has signs from its bits
@@ -191,7 +195,7 @@ def integrate_target(target, dt):
     quaternion[3] = nz / norm
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     """One speculative contact between a tether point and the target; returns j_n (N s).
 
@@ -199,8 +203,9 @@ def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     (point, normal, gap, relative velocity), 3-tuples but the gap (m). body: the target's
     (centre, velocity, angular momentum, params, world inverse inertia, angular velocity),
     built once per step (arrays from the structref or fresh per impulse would cost reference
-    counting or an allocation on every impulse). Updates v and the target's velocity,
-    angular momentum and angular velocity.
+    counting or an allocation on every impulse; so would a call: it is inlined, as are the
+    small helpers of target_contact). Updates v and the target's velocity, angular momentum
+    and angular velocity.
     """
     centre, velocity, momentum, tparams, inv_i, w_vec = body
     (px, py, pz), (nx, ny, nz), gap, (rvx, rvy, rvz) = contact
@@ -252,19 +257,27 @@ def target_contact(net, state, target, dt, time_s):
     velocities and the target's state; contact events recorded at `time_s`.
 
     Culling (docs/model.md, contact): `margin` bounds how much closer any tether point and
-    box point can get within the step. Each node is taken into each box's frame once; a node
-    is tested against the faces only if it is within its radius plus the margin of the box,
-    a segment against an edge only if its box-frame bounding box, grown by its radius plus
-    the margin, contains the edge's line in the two axes across the edge and overlaps its
-    span along it (a point of the segment that near the edge lies in that box). Both tests
-    are conservative, so the contacts, their order and the impulses are those of testing
-    every node and segment.
+    box point can get within the step. target.cull carries, per box, a lower bound on each
+    node's distance to the box and on each segment's distance to its edges, lowered every
+    step by the drift: the largest displacement of a node relative to the target's centre
+    plus what the rotation moved any box point (both measured from the last step's
+    positions, so any change made between steps is seen). A node or segment is looked at
+    only when its bound is within its radius plus the margin; only then is a node taken into
+    the box's frame and its bound renewed (a segment's: from its nodes' bounds and length,
+    else from its box-frame bounding box). A node is tested against the faces only if it is
+    within its radius plus the margin of the box, a segment against an edge only if its
+    box-frame bounding box, grown by its radius plus the margin, contains the edge's line in
+    the two axes across the edge and overlaps its span along it (a point of the segment that
+    near the edge lies in that box); with the margin narrowed, for both, to the gap from
+    which their relative velocity can push (`_pushing_gap`). All these tests are
+    conservative, so the contacts, their order and the impulses are those of testing every
+    node and segment.
     """
     x, v = state.x, state.v
     inv_mass, elem_i, elem_j = net.inv_mass, net.elem_i, net.elem_j
     elem_radius, node_radius = net.elem_radius, net.node_radius
     centre, velocity, tparams = target.position, target.velocity, target.params
-    boxes, events = target.boxes, target.events
+    boxes, events, cull = target.boxes, target.events, target.cull
     c0, c1, c2 = centre[0], centre[1], centre[2]
     r = rotation(target.quaternion)
     inv_i = inverse_inertia_world(r, tparams)
@@ -284,13 +297,18 @@ def target_contact(net, state, target, dt, time_s):
         if (x[i, 0] - c0) ** 2 + (x[i, 1] - c1) ** 2 + (x[i, 2] - c2) ** 2 < far * far:
             any_near = True
             break
+    nb = boxes.shape[0]
+    _size_cull(cull, nb, n, elem_i.shape[0], N_BOX)
+    book = cull.book
     if not any_near:
+        book[K_VALID] = 0.0
         return
+    drift = _drift(cull, x, centre, r, boxes, tparams[T_BOUND])
+    node_keys, elem_keys, local, stamp = cull.node_keys, cull.elem_keys, cull.local, cull.stamp
     nodes = np.empty(2, np.int64)
     weights = np.empty(2)
     total_jn = 0.0
     touched_body = False
-    nb = boxes.shape[0]
     corners = np.empty((nb, 8, 3))
     for b in range(nb):
         o0, o1, o2 = boxes[b, B_CENTRE], boxes[b, B_CENTRE + 1], boxes[b, B_CENTRE + 2]
@@ -302,7 +320,14 @@ def target_contact(net, state, target, dt, time_s):
             for a in range(3):
                 corners[b, k, a] = (centre[a] + r[a, 0] * loc0 + r[a, 1] * loc1
                                     + r[a, 2] * loc2)
-    local = np.empty((n, 3))   # the nodes in the current box's frame, from its centre
+    half_edges = np.empty((nb, 12))
+    for b in range(nb):
+        for k in range(12):
+            ca = EDGES[k, 0]
+            cb = EDGES[k, 1]
+            half_edges[b, k] = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
+                                               + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
+                                               + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
     p = np.empty(3)
     q = np.empty(3)
     ln = np.empty(3)
@@ -311,22 +336,27 @@ def target_contact(net, state, target, dt, time_s):
     for b in range(nb):
         kind = boxes[b, B_KIND]
         hb0, hb1, hb2 = boxes[b, B_HALF], boxes[b, B_HALF + 1], boxes[b, B_HALF + 2]
-        for i in range(n):
-            d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
-            for a in range(3):
-                local[i, a] = (r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2
-                               - boxes[b, B_CENTRE + a])
+        box_pass = book[K_PASS] + 1.0  # marks the nodes taken into this box's frame
+        book[K_PASS] = box_pass
         # nodes against faces
         for i in range(n):
             if inv_mass[i] == 0.0:
                 continue
-            o0 = max(abs(local[i, 0]) - hb0, 0.0)
-            o1 = max(abs(local[i, 1]) - hb1, 0.0)
-            o2 = max(abs(local[i, 2]) - hb2, 0.0)
             lim = reach + node_radius[i] + slack
-            if o0 * o0 + o1 * o1 + o2 * o2 > lim * lim:
+            if node_keys[b, i] - drift > lim:
+                continue
+            outside_sq = _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift,
+                                   box_pass)
+            if outside_sq > lim * lim:
                 continue
             d0, d1, d2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
+            bvx = velocity[0] + w_vec[1] * d2 - w_vec[2] * d1
+            bvy = velocity[1] + w_vec[2] * d0 - w_vec[0] * d2
+            bvz = velocity[2] + w_vec[0] * d1 - w_vec[1] * d0
+            rvx, rvy, rvz = v[i, 0] - bvx, v[i, 1] - bvy, v[i, 2] - bvz
+            if outside_sq > 0.0 and (math.sqrt(outside_sq) - node_radius[i]
+                                     > _pushing_gap(rvx * rvx + rvy * rvy + rvz * rvz, dt)):
+                continue
             inside = True
             for a in range(3):
                 p[a] = local[i, a]
@@ -352,13 +382,12 @@ def target_contact(net, state, target, dt, time_s):
             nx = r[0, 0] * ln[0] + r[0, 1] * ln[1] + r[0, 2] * ln[2]
             ny = r[1, 0] * ln[0] + r[1, 1] * ln[1] + r[1, 2] * ln[2]
             nz = r[2, 0] * ln[0] + r[2, 1] * ln[1] + r[2, 2] * ln[2]
-            bvx = velocity[0] + w_vec[1] * d2 - w_vec[2] * d1
-            bvy = velocity[1] + w_vec[2] * d0 - w_vec[0] * d2
-            bvz = velocity[2] + w_vec[0] * d1 - w_vec[1] * d0
+            gap = dist - node_radius[i]
+            if gap + dt * (rvx * nx + rvy * ny + rvz * nz) >= 0.0:
+                continue  # _impulse's own test: it would not push
             nodes[0] = i
             weights[0] = 1.0
-            hit = (point(x, i), (nx, ny, nz), dist - node_radius[i],
-                   (v[i, 0] - bvx, v[i, 1] - bvy, v[i, 2] - bvz))
+            hit = (point(x, i), (nx, ny, nz), gap, (rvx, rvy, rvz))
             jn = _impulse(v, inv_mass, nodes, weights, 1, hit, body, dt)
             if jn > 0.0:
                 total_jn += jn
@@ -369,15 +398,39 @@ def target_contact(net, state, target, dt, time_s):
             i = elem_i[e]
             j = elem_j[e]
             lim = reach + elem_radius[e] + slack
-            lo0 = min(local[i, 0], local[j, 0]) - lim
-            hi0 = max(local[i, 0], local[j, 0]) + lim
-            lo1 = min(local[i, 1], local[j, 1]) - lim
-            hi1 = max(local[i, 1], local[j, 1]) + lim
-            lo2 = min(local[i, 2], local[j, 2]) - lim
-            hi2 = max(local[i, 2], local[j, 2]) + lim
-            if (lo0 > hb0 or hi0 < -hb0 or lo1 > hb1 or hi1 < -hb1 or lo2 > hb2
-                    or hi2 < -hb2):
+            if elem_keys[b, e] - drift > lim:
                 continue
+            # (elem_keys bound the distance to the box's edges.) Distance to the box is
+            # 1-Lipschitz: the segment is no nearer to it (so to its edges) than half the sum
+            # of its ends' bounds less its length
+            ends = node_keys[b, i] + node_keys[b, j] - 2.0 * (drift + lim + slack)
+            seg_sq = ((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
+                      + (x[j, 2] - x[i, 2]) ** 2)
+            if ends > 0.0 and ends * ends > seg_sq:
+                elem_keys[b, e] = 0.5 * (ends - math.sqrt(seg_sq)) + lim + drift
+                continue
+            if stamp[i] != box_pass:
+                _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift,
+                          box_pass)
+            if stamp[j] != box_pass:
+                _localize(local, stamp, node_keys, b, j, x, centre, r, boxes, drift,
+                          box_pass)
+            # the segment lies in its box-frame bounding box: no nearer to an edge than it
+            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, 0.0)
+            apart = math.sqrt(_edge_gap_sq(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2)) - slack
+            elem_keys[b, e] = apart + drift
+            if apart > lim:
+                continue
+            # the segment's velocity relative to the box is a convex combination of its
+            # nodes': none of its points can push from a gap beyond the larger node's
+            # _pushing_gap (until an impulse changes the velocities: then back to `lim`)
+            tight = elem_radius[e] + slack + _pushing_gap(
+                max(_relative_speed_sq(x, v, i, centre, velocity, w_vec),
+                    _relative_speed_sq(x, v, j, centre, velocity, w_vec)), dt)
+            if apart > tight:
+                continue
+            lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, min(tight, lim))
+            seg = math.sqrt(seg_sq)
             for k in range(12):
                 ca = EDGES[k, 0]
                 cb = EDGES[k, 1]
@@ -392,12 +445,8 @@ def target_contact(net, state, target, dt, time_s):
                     continue
                 if varying != 4 and (e2 < lo2 or e2 > hi2):
                     continue
-                seg = math.sqrt((x[j, 0] - x[i, 0]) ** 2 + (x[j, 1] - x[i, 1]) ** 2
-                                + (x[j, 2] - x[i, 2]) ** 2)
                 # bounding spheres of segment and edge
-                half_edge = 0.5 * math.sqrt((corners[b, cb, 0] - corners[b, ca, 0]) ** 2
-                                            + (corners[b, cb, 1] - corners[b, ca, 1]) ** 2
-                                            + (corners[b, cb, 2] - corners[b, ca, 2]) ** 2)
+                half_edge = half_edges[b, k]
                 mx = 0.5 * (x[i, 0] + x[j, 0] - corners[b, ca, 0] - corners[b, cb, 0])
                 my = 0.5 * (x[i, 1] + x[j, 1] - corners[b, ca, 1] - corners[b, cb, 1])
                 mz = 0.5 * (x[i, 2] + x[j, 2] - corners[b, ca, 2] - corners[b, cb, 2])
@@ -435,11 +484,14 @@ def target_contact(net, state, target, dt, time_s):
                 weights[0] = 1 - s
                 weights[1] = s
                 hit = ((px, py, pz), (nx, ny, nz), dist - elem_radius[e], (rvx, rvy, rvz))
+                if hit[2] + dt * (rvx * nx + rvy * ny + rvz * nz) >= 0.0:
+                    continue  # _impulse's own test: it would not push
                 jn = _impulse(v, inv_mass, nodes, weights, 2, hit, body, dt)
                 if jn > 0.0:
                     total_jn += jn
                     _note_contact(events, kind, time_s, (px, py, pz))
                     touched_body |= kind == BODY
+                    lo0, hi0, lo1, hi1, lo2, hi2 = _grown(local, i, j, lim)
     if touched_body:
         if events[E_LAST_BODY] < 0.0 or time_s - events[E_LAST_BODY] > STREAK_GAP_S:
             events[E_STREAK_START] = time_s
@@ -454,12 +506,132 @@ def target_contact(net, state, target, dt, time_s):
 
 
 @njit(cache=True, boundscheck=False)
+def _size_cull(cull, nb, n, ne, n_box):
+    """Allocate the arrays of target.cull for nb boxes, n nodes, ne elements (invalid) unless
+    they have those sizes."""
+    keys = cull.node_keys
+    if (cull.book.shape[0] == N_BOOK and keys.shape[0] == nb and keys.shape[1] == n
+            and cull.elem_keys.shape[1] == ne):
+        return
+    cull.node_keys = np.empty((nb, n))
+    cull.elem_keys = np.empty((nb, ne))
+    cull.x_prev = np.empty((n, 3))
+    cull.boxes_prev = np.empty((nb, n_box))
+    cull.local = np.empty((n, 3))
+    cull.stamp = np.full(n, -1.0)
+    cull.book = np.zeros(N_BOOK)
+
+
+@njit(cache=True, boundscheck=False)
+def _drift(cull, x, centre, r, boxes, bound):
+    """The drift (m) now: its value at the last step plus the largest displacement of a node
+    relative to the target's centre since then plus |R - R_prev|_F `bound`, what the rotation
+    can have moved a box point (each bound lowered by it stays a lower bound). Starts afresh
+    (every bound unknown, drift 0) if the bounds are invalid, the boxes changed or the drift
+    is large enough to cost its keys precision. Stores this step's positions."""
+    book, x_prev, pose = cull.book, cull.x_prev, cull.pose_prev
+    fresh = book[K_VALID] == 0.0 or book[K_DRIFT] > 1e3
+    for b in range(boxes.shape[0]):
+        for k in range(boxes.shape[1]):
+            fresh |= cull.boxes_prev[b, k] != boxes[b, k]
+            cull.boxes_prev[b, k] = boxes[b, k]
+    if fresh:
+        cull.node_keys[:] = -np.inf
+        cull.elem_keys[:] = -np.inf
+        book[K_DRIFT] = 0.0
+        book[K_VALID] = 1.0
+    else:
+        m0, m1, m2 = centre[0] - pose[0], centre[1] - pose[1], centre[2] - pose[2]
+        top = 0.0
+        for i in range(x.shape[0]):
+            x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+            top = max(top, (x0 - x_prev[i, 0] - m0) ** 2 + (x1 - x_prev[i, 1] - m1) ** 2
+                      + (x2 - x_prev[i, 2] - m2) ** 2)
+            x_prev[i, 0], x_prev[i, 1], x_prev[i, 2] = x0, x1, x2
+        turn = 0.0
+        for a in range(3):
+            for c in range(3):
+                turn += (r[a, c] - pose[3 + 3 * a + c]) ** 2
+        book[K_DRIFT] += (math.sqrt(top) + math.sqrt(turn) * bound) * (1.0 + 1e-9) + 1e-12
+    if fresh:
+        x_prev[:] = x
+    for a in range(3):
+        pose[a] = centre[a]
+        for c in range(3):
+            pose[3 + 3 * a + c] = r[a, c]
+    return book[K_DRIFT]
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _localize(local, stamp, node_keys, b, i, x, centre, r, boxes, drift, box_pass):
+    """Node i into box b's frame (`local`, from the box centre), stamped with `box_pass`,
+    its bound in `node_keys` renewed; returns the square of its distance outside the box
+    (m^2). The arrays are target.cull's, passed in: reading them from the container here
+    would cost reference counting on every call."""
+    d0, d1, d2 = x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2]
+    outside_sq = 0.0
+    for a in range(3):
+        local[i, a] = r[0, a] * d0 + r[1, a] * d1 + r[2, a] * d2 - boxes[b, B_CENTRE + a]
+        outside_sq += max(abs(local[i, a]) - boxes[b, B_HALF + a], 0.0) ** 2
+    stamp[i] = box_pass
+    node_keys[b, i] = math.sqrt(outside_sq) - 1e-9 + drift
+    return outside_sq
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _edge_gap_sq(lo0, hi0, lo1, hi1, lo2, hi2, hb0, hb1, hb2):
+    """The square of the distance (m^2) from the box [lo, hi] to the nearest edge of the box
+    of half extents hb (an edge runs along one axis within +-hb, at +-hb on the two others)."""
+    s0 = _apart(lo0, hi0, -hb0, hb0)
+    s1 = _apart(lo1, hi1, -hb1, hb1)
+    s2 = _apart(lo2, hi2, -hb2, hb2)
+    p0 = min(_apart(lo0, hi0, -hb0, -hb0), _apart(lo0, hi0, hb0, hb0))
+    p1 = min(_apart(lo1, hi1, -hb1, -hb1), _apart(lo1, hi1, hb1, hb1))
+    p2 = min(_apart(lo2, hi2, -hb2, -hb2), _apart(lo2, hi2, hb2, hb2))
+    return min(s0 * s0 + p1 * p1 + p2 * p2, p0 * p0 + s1 * s1 + p2 * p2,
+               p0 * p0 + p1 * p1 + s2 * s2)
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _apart(lo, hi, a, b):
+    """The distance between the intervals [lo, hi] and [a, b]."""
+    return max(lo - b, a - hi, 0.0)
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _grown(local, i, j, lim):
+    """(lo0, hi0, lo1, hi1, lo2, hi2): the box-frame bounding box of nodes i and j grown by
+    `lim` (m)."""
+    return (min(local[i, 0], local[j, 0]) - lim, max(local[i, 0], local[j, 0]) + lim,
+            min(local[i, 1], local[j, 1]) - lim, max(local[i, 1], local[j, 1]) + lim,
+            min(local[i, 2], local[j, 2]) - lim, max(local[i, 2], local[j, 2]) + lim)
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _relative_speed_sq(x, v, i, centre, velocity, w_vec):
+    """|v_i - (V + omega x (x_i - c))|^2: node i's speed relative to the box point there."""
+    d0, d1, d2 = x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2]
+    rvx = v[i, 0] - (velocity[0] + w_vec[1] * d2 - w_vec[2] * d1)
+    rvy = v[i, 1] - (velocity[1] + w_vec[2] * d0 - w_vec[0] * d2)
+    rvz = v[i, 2] - (velocity[2] + w_vec[0] * d1 - w_vec[1] * d0)
+    return rvx * rvx + rvy * rvy + rvz * rvz
+
+
+@njit(cache=True, boundscheck=False, inline="always")
+def _pushing_gap(speed_sq, dt):
+    """The largest gap (m) from which a contact with relative speed sqrt(speed_sq) can push:
+    _impulse pushes only if gap + dt v_n < 0, so gap < dt |v_rel|; the relative 1e-6 and the
+    absolute 1e-12 m cover the rounding of v_n and of the gap."""
+    return dt * math.sqrt(speed_sq) * (1.0 + 1e-6) + 1e-12
+
+
+@njit(cache=True, boundscheck=False, inline="always")
 def _corner(corners, b, k):
     """Corner k of box b as a tuple (no array view)."""
     return corners[b, k, 0], corners[b, k, 1], corners[b, k, 2]
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _in_edge_region(d, r, box, ca, cb):
     """True if the point d (relative to the target centre, launcher frame) lies outside (or
     on) both faces of `box` (a row of boxes) that meet at the edge from corner ca to corner
@@ -476,7 +648,7 @@ def _in_edge_region(d, r, box, ca, cb):
     return True
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, inline="always")
 def _note_contact(events, kind, time_s, where):
     if events[E_FIRST_CONTACT] < 0.0:
         events[E_FIRST_CONTACT] = time_s
