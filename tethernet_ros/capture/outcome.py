@@ -36,10 +36,13 @@ CAPTURED, WING_STRIKE, MISSED, NO_WRAP = 'captured', 'wing strike', 'missed', \
 SECURED, RELEASED = 'secured', 'released'
 CQI_SCALE = 0.8  # capture quality samples the body at this fraction of its half extents
 HULL_TOLERANCE_M = 1e-9  # a sample point this close outside a hull facet counts as inside
+CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
 
 
 def rotations(quats: np.ndarray) -> np.ndarray:
     """(T, 3, 3) rotation matrices of (T, 4) quaternions (w, x, y, z)."""
+    if len(quats) == 1:  # one attitude (every record instant): the same arithmetic on floats
+        return np.array([_rotation(*quats[0].tolist())])
     w, x, y, z = quats.T
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
@@ -48,11 +51,15 @@ def rotations(quats: np.ndarray) -> np.ndarray:
     ], -2)
 
 
+def _rotation(w: float, x: float, y: float, z: float) -> list[list[float]]:
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
 def body_far_face(target: TargetModel, states: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """(T,) coordinate along `axis` of the main body's farthest corner at each frame."""
-    half = target.boxes[0, 3:6]
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    corners = signs * half                                     # (8, 3) body frame
+    corners = CORNER_SIGNS * target.boxes[0, 3:6]               # (8, 3) body frame
     rot = rotations(states[:, 6:10])                          # (T, 3, 3)
     world = np.einsum('tij,kj->tki', rot, corners)             # (T, 8, 3) about the centre
     return states[:, 0:3] @ axis + (world @ axis).max(axis=1)
@@ -63,7 +70,7 @@ def blocks_behind(model: NetModel, target: TargetModel, x: np.ndarray,
     """How many blocks are beyond the body's far face along the launch axis."""
     axis = model.launch_axis
     far = body_far_face(target, tstate[None], axis)
-    return int((x[None, model.block_nodes] @ axis > far[:, None]).sum())
+    return int(np.count_nonzero(x[None, model.block_nodes] @ axis > far[:, None]))
 
 
 def spin_deg_s(target: TargetModel, state: np.ndarray) -> float:

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -120,32 +120,57 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         for key, value in (now if at == solver.steps else solver.energy()).items():
             energy[key][k] = value
 
-    run.launch()
     start = time.perf_counter()
-    record(0)
-    for k in range(1, n_frames):
-        run.advance(run.stride)
-        if run.state == DIVERGED:
-            raise run.divergence
+    for k in frames(run):
         record(k)
-        if progress is not None:
+        if k and progress is not None:
             progress(run.stride * solver.dt_s)
     wall = time.perf_counter() - start
-    t = np.arange(n_frames) * run.stride * solver.dt_s
-    series = geometry_series(model, pos)
-    nominal = cfg.net.length_m * cfg.net.width_m
+    t, series, indices = _deployment(run, pos)
     peak, peak_time = peak_tensions(model, t, tension)
     fig9, fig9_time = fig9_tensions(model, t, tension)
     return RunResult(
         config=cfg, seed=run.seed, model=model, dt_s=solver.dt_s,
         stable_dt_s=solver.stable.dt_s, element_wave_dt_s=solver.stable.element_wave_dt_s,
         time_s=t, positions=pos, velocities=vel, tension=tension, energy=energy,
-        momentum=momentum, series=series, indices=deployment_indices(t, series, nominal),
+        momentum=momentum, series=series, indices=indices,
         peak_tension_n=peak, peak_tension_time_s=peak_time, fig9_tension_n=fig9,
         fig9_tension_time_s=fig9_time, wall_s=wall,
         contact=solver.contact_summary(), target_states=states,
         target_boxes=solver.boxes if targeted else None, events_history=events,
         outcome=run.outcome(), rig_history=rig, chaser_states=chaser)
+
+
+def campaign_run(cfg: Config, *, seed: int | None = None, block_mass_kg=None,
+                 block_speed_mps=None) -> tuple[dict, dict | None]:
+    """What a campaign keeps of `simulate`: the run's deployment indices and its outcome, the
+    same bit for bit, with only the positions recorded; raises DivergenceError likewise."""
+    run = CaptureRun(cfg, seed=seed, block_mass_kg=block_mass_kg,
+                     block_speed_mps=block_speed_mps)
+    pos = np.empty((run.n_frames, run.model.n_nodes, 3))
+    for k in frames(run):
+        pos[k] = run.solver.x
+    return _deployment(run, pos)[2], run.outcome()
+
+
+def frames(run: CaptureRun) -> Iterator[int]:
+    """Launch `run` and step it from record instant to record instant, yielding each frame's
+    index (0 at launch) there; raises DivergenceError if the run diverges."""
+    run.launch()
+    yield 0
+    for k in range(1, run.n_frames):
+        run.advance(run.stride)
+        if run.state == DIVERGED:
+            raise run.divergence
+        yield k
+
+
+def _deployment(run: CaptureRun, positions: np.ndarray) -> tuple[np.ndarray, dict, dict]:
+    """The frame times, geometry series and deployment indices of recorded positions."""
+    t = np.arange(run.n_frames) * run.stride * run.solver.dt_s
+    series = geometry_series(run.model, positions)
+    nominal = run.cfg.net.length_m * run.cfg.net.width_m
+    return t, series, deployment_indices(t, series, nominal)
 
 
 def ensemble_seeds(seed: int, n: int) -> list[int]:

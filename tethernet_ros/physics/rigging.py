@@ -88,9 +88,14 @@ class Chaser:
 def tether_ends(x: np.ndarray, chaser_state: np.ndarray, attach_body: np.ndarray,
                 bridle: np.ndarray) -> np.ndarray:
     """(2, 3): the chaser's spool point and the bridle centroid, launcher frame (m)."""
+    return np.stack(_ends(x, chaser_state, attach_body, bridle))
+
+
+def _ends(x: np.ndarray, chaser_state: np.ndarray, attach_body: np.ndarray,
+          bridle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     body = target_state(chaser_state)
     spool = body.position + rotation(np.ascontiguousarray(body.quaternion)) @ attach_body
-    return np.stack([spool, x[bridle].mean(axis=0)])
+    return spool, np.add.reduce(x[bridle], axis=0) / len(bridle)  # = mean(axis=0), faster
 
 
 def _area(diameter_m: float) -> float:
@@ -194,11 +199,13 @@ class Rigging:
                          + (self.tether.omega_sq if self.tether else 0.0))
         line, tether, chaser = self.line, self.tether, self.chaser_model
         self.path = line.path if line else np.zeros(1, np.int64)
+        self._path_next = np.roll(self.path, -1)  # each path node's successor on the loop
         n_path = self.path.size
         self.line_params = line.params.copy() if line else np.ones(N_LINE_PARAMS)
         self.line_state = line.state0.copy() if line else np.zeros(N_LINE_STATE)
         self.bridle = tether.bridle if tether else np.zeros(1, np.int64)
         self.chaser = chaser.state0.copy() if chaser else _at_rest()
+        self._chaser = target_state(self.chaser)  # its named views (the kernels write them)
         self.chaser_params = chaser.params if chaser else np.ones(N_TPARAMS)
         self.attach_body = chaser.attach_body if chaser else np.zeros(3)
         self.tether_state = tether.state0.copy() if tether else np.zeros(N_TETHER_STATE)
@@ -206,7 +213,7 @@ class Rigging:
         self.thrust = np.zeros(4)  # force N, unit direction
         self.thrust_work_j = 0.0
         self._ratio = np.ones(n_path)
-        body = Target(*target_state(self.chaser), self.chaser_params, np.zeros((0, N_BOX)),
+        body = Target(*self._chaser, self.chaser_params, np.zeros((0, N_BOX)),
                       np.zeros(N_EVENTS))
         self.container = Rig(
             line is not None, self.path, line.is_winch if line else np.zeros(1, np.bool_),
@@ -301,7 +308,7 @@ class Rigging:
         """The chaser's kinetic energy, translation and rotation (J)."""
         if self.tether is None:
             return 0.0
-        body, p = target_state(self.chaser), self.chaser_params
+        body, p = self._chaser, self.chaser_params
         inv_i = inverse_inertia_world(rotation(np.ascontiguousarray(body.quaternion)), p)
         omega = angular_velocity(inv_i, np.ascontiguousarray(body.angular_momentum))
         return float(0.5 * p[T_MASS] * body.velocity @ body.velocity
@@ -311,13 +318,13 @@ class Rigging:
         """Strain energy of the closing line (free and on the drums) and the tether (J)."""
         total = 0.0
         if self.line is not None and self.line_state[L_ACTIVE] > 0:
-            pts = x[self.path]
-            seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+            seg = np.linalg.norm(x[self._path_next] - x[self.path], axis=1)
             total += free_line_energy(seg, self._ratio, self.line_state[L_REST],
                                       self.line_params[LP_EA]) + self.line_state[L_DRUM]
         if self.tether is not None:
-            spool, bridle = tether_ends(x, self.chaser, self.attach_body, self.bridle)
-            total += elastic_energy(float(np.linalg.norm(bridle - spool)),
+            spool, bridle = _ends(x, self.chaser, self.attach_body, self.bridle)
+            span = bridle - spool
+            total += elastic_energy(math.sqrt(span.dot(span)),  # = norm(span), faster
                                     self.tether_state[S_PAID], self.tether_params[P_EA])
         return total
 

@@ -109,8 +109,8 @@ class Solver:
         else:
             self.tstate, self.tparams = np.zeros(STATE_SIZE), np.ones(N_TPARAMS)
             self.boxes, self.events = np.zeros((0, N_BOX)), np.zeros(N_EVENTS)
-        self._target = Target(*target_state(self.tstate), self.tparams, self.boxes,
-                              self.events)
+        self._tviews = target_state(self.tstate)  # its named views (the kernels write them)
+        self._target = Target(*self._tviews, self.tparams, self.boxes, self.events)
 
     @property
     def unfold_force(self) -> float:
@@ -171,7 +171,7 @@ class Solver:
 
     def target_omega(self) -> np.ndarray:
         """Target angular velocity (rad/s, launcher frame)."""
-        t = target_state(self.tstate)
+        t = self._tviews
         inv_i = inverse_inertia_world(rotation(t.quaternion), self.tparams)
         return angular_velocity(inv_i, t.angular_momentum)
 
@@ -179,7 +179,7 @@ class Solver:
         """The target's kinetic energy, translation and rotation (J)."""
         if self.target is None:
             return 0.0
-        t = target_state(self.tstate)
+        t = self._tviews
         return float(0.5 * self.tparams[T_MASS] * t.velocity @ t.velocity
                      + 0.5 * self.target_omega() @ t.angular_momentum)
 

@@ -54,6 +54,8 @@ SECTION_KEYS = ('runs', 'seed', 'dispersions')
 DISPERSION_FIELDS = ('distribution', 'sd', 'min', 'max', 'per_block')
 MAX_RUNS = 1_000_000
 MAX_SEED = 2**31 - 1
+INDICES = ('max_long_side_m', 'max_short_side_m', 'max_area_m2', 'deployment_distance_m',
+           'time_of_max_area_s', 'shape_preserving_m')  # the deployment indices a row keeps
 
 
 @dataclass(frozen=True)
@@ -225,16 +227,13 @@ def _nominal(config_yaml: str) -> Config:
 
 def run_one(config_yaml: str, params: dict) -> dict:
     """One campaign run (picklable: runs on a Dask worker). Returns its result row."""
-    from tethernet_ros.capture.simulation import simulate
+    from tethernet_ros.capture.simulation import campaign_run
     cfg = _nominal(config_yaml).replace(**params['overrides'])
     blocks = params['blocks']
-    result = simulate(cfg, seed=params['stowed_seed'],
-                      block_mass_kg=blocks.get('launch.block_mass_kg'),
-                      block_speed_mps=blocks.get('launch.speed_mps'))
-    summary = result.summary()
-    keep = ('max_long_side_m', 'max_short_side_m', 'max_area_m2', 'deployment_distance_m',
-            'time_of_max_area_s', 'shape_preserving_m')
-    return {**params, 'indices': {k: summary[k] for k in keep}, 'outcome': summary.get('outcome')}
+    indices, outcome = campaign_run(cfg, seed=params['stowed_seed'],
+                                    block_mass_kg=blocks.get('launch.block_mass_kg'),
+                                    block_speed_mps=blocks.get('launch.speed_mps'))
+    return {**params, 'indices': {k: indices[k] for k in INDICES}, 'outcome': outcome}
 
 
 def completed(path: Path) -> dict[int, dict]:
