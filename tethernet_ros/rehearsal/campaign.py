@@ -54,6 +54,18 @@ SECTION_KEYS = ('runs', 'seed', 'dispersions')
 DISPERSION_FIELDS = ('distribution', 'sd', 'min', 'max', 'per_block')
 MAX_RUNS = 1_000_000
 MAX_SEED = 2**31 - 1
+# A Dask task costs some 5 ms of the scheduler's and client's CPU (1-3 % of a 3 s run): up
+# to MAX_BATCH runs share one, while every worker thread still gets TASKS_PER_THREAD tasks
+MAX_BATCH = 4
+TASKS_PER_THREAD = 4
+# A local cluster's housekeeping, idle, takes 0.15 of the 2 cores the runs use: the workers'
+# 10 ms stack sampler (the dashboard's profile), every server's 20 ms event-loop tick, the
+# 100 ms memory and 500 ms system monitors; slowed as below, 0.03. The nanny still kills a
+# worker over its memory limit, within a second.
+QUIET_CLUSTER = {'distributed.worker.profile.enabled': False,
+                 'distributed.admin.tick.interval': '1s',
+                 'distributed.worker.memory.monitor-interval': '1s',
+                 'distributed.admin.system-monitor.interval': '2s'}
 INDICES = ('max_long_side_m', 'max_short_side_m', 'max_area_m2', 'deployment_distance_m',
            'time_of_max_area_s', 'shape_preserving_m')  # the deployment indices a row keeps
 
@@ -236,6 +248,17 @@ def run_one(config_yaml: str, params: dict) -> dict:
     return {**params, 'indices': {k: indices[k] for k in INDICES}, 'outcome': outcome}
 
 
+def run_batch(config_yaml: str, batch: list[dict]) -> list[dict]:
+    """Consecutive runs in one Dask task (less scheduling per run): their rows, in order."""
+    return [run_one(config_yaml, params) for params in batch]
+
+
+def batch_size(runs: int, threads: int) -> int:
+    """Runs per task: up to MAX_BATCH, while every worker thread still gets at least
+    TASKS_PER_THREAD tasks (the cluster stays balanced to the end)."""
+    return max(1, min(MAX_BATCH, runs // (TASKS_PER_THREAD * max(threads, 1))))
+
+
 def completed(path: Path) -> dict[int, dict]:
     """Rows already in a results file, by run index (a cut last line is ignored)."""
     rows = {}
@@ -276,7 +299,7 @@ def _check_resumable(out: Path, spec: CampaignSpec, done: dict[int, dict]) -> No
 @contextmanager
 def _dask(workers: int | None, scheduler: str | None) -> Iterator:
     """A client of the cluster at `scheduler`, or of a local cluster on 127.0.0.1."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
     if scheduler is not None:
         try:
             client = Client(scheduler)
@@ -285,10 +308,20 @@ def _dask(workers: int | None, scheduler: str | None) -> Iterator:
         with client:
             yield client
         return
-    with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                      processes=True, host='127.0.0.1', dashboard_address='127.0.0.1:0',
-                      silence_logs=40) as cluster, Client(cluster) as client:
+    with local_cluster(workers or os.cpu_count() or 1) as cluster, Client(cluster) as client:
         yield client
+
+
+@contextmanager
+def local_cluster(workers: int) -> Iterator:
+    """A LocalCluster of `workers` single-threaded worker processes on 127.0.0.1, its
+    periodic housekeeping slowed (QUIET_CLUSTER): it shares the cores with the runs."""
+    import dask
+    from dask.distributed import LocalCluster
+    with dask.config.set(QUIET_CLUSTER), LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host='127.0.0.1',
+            dashboard_address='127.0.0.1:0', silence_logs=40) as cluster:
+        yield cluster
 
 
 def run_campaign(spec: CampaignSpec, out: Path, *, workers: int | None = None,
@@ -308,16 +341,20 @@ def run_campaign(spec: CampaignSpec, out: Path, *, workers: int | None = None,
         if progress is not None:
             progress(len(done), spec.runs)
         if todo:
-            futures = client.map(run_one, [config_yaml] * len(todo), todo, pure=False)
+            size = batch_size(len(todo), sum(client.nthreads().values()))
+            batches = [todo[k:k + size] for k in range(0, len(todo), size)]
+            futures = client.map(run_batch, [config_yaml] * len(batches), batches, pure=False)
             from dask.distributed import as_completed
+            count = len(done)
             with results.open('a') as fh:
-                for k, future in enumerate(as_completed(futures), start=1):
-                    row = future.result()
-                    fh.write(json.dumps(row) + '\n')
+                for future in as_completed(futures):
+                    rows = future.result()
+                    fh.write(''.join(json.dumps(row) + '\n' for row in rows))
                     fh.flush()
                     os.fsync(fh.fileno())
+                    count += len(rows)
                     if progress is not None:
-                        progress(len(done) + k, spec.runs)
+                        progress(count, spec.runs)
     rows = [r for i, r in sorted(completed(results).items()) if i < spec.runs]
     report = summarise(rows)
     (out / 'campaign.json').write_text(json.dumps(report, indent=2))
