@@ -7,8 +7,16 @@ import sys
 import pytest
 
 from tethernet_ros.capture.simulation import ensemble_seeds, simulate
-from tethernet_ros.config import ConfigError, load_config
-from tethernet_ros.rehearsal.campaign import completed, draw, parse_spec, run_campaign, summarise
+from tethernet_ros.config import ConfigError, dump_params_file, load_config
+from tethernet_ros.rehearsal.campaign import (
+    batch_size,
+    completed,
+    draw,
+    parse_spec,
+    run_campaign,
+    run_one,
+    summarise,
+)
 from tethernet_ros.rehearsal.sweep import parse_vary, run_sweep
 
 from conftest import CONFIG_DIR
@@ -58,6 +66,25 @@ def test_campaign_same_results_on_one_and_two_workers(short_spec, tmp_path):
     lo, hi = one['capture_probability_95ci']
     assert lo <= one['capture_probability'] <= hi
     assert sum(one['outcomes'].values()) == 20
+
+
+def test_a_campaign_row_is_what_simulate_records_for_the_run(short_spec):
+    # run_one records only the positions: its indices and outcome are simulate's, bit for bit
+    params = draw(short_spec, 4)
+    row = run_one(dump_params_file(short_spec.config), params)
+    blocks = params['blocks']
+    summary = simulate(short_spec.config.replace(**params['overrides']),
+                       seed=params['stowed_seed'], block_mass_kg=blocks['launch.block_mass_kg'],
+                       block_speed_mps=blocks['launch.speed_mps']).summary()
+    assert row['indices'] == {k: summary[k] for k in row['indices']}
+    assert row['outcome'] == summary['outcome'] and row['outcome']['blocks_behind_max'] > 0
+
+
+def test_runs_are_batched_while_every_worker_keeps_tasks():
+    assert batch_size(200, 2) == 4  # at most 4 runs a task
+    assert batch_size(24, 2) == 3   # 8 tasks: 4 per worker
+    assert batch_size(6, 2) == 1
+    assert batch_size(5, 0) == 1    # a cluster with no worker yet
 
 
 def test_interrupted_campaign_resumes_without_repeating_or_losing(tmp_path):
