@@ -318,7 +318,8 @@ class Rigging:
         """Strain energy of the closing line (free and on the drums) and the tether (J)."""
         total = 0.0
         if self.line is not None and self.line_state[L_ACTIVE] > 0:
-            seg = np.linalg.norm(x[self._path_next] - x[self.path], axis=1)
+            d = x[self._path_next] - x[self.path]
+            seg = np.sqrt(np.add.reduce(d * d, axis=1))  # = norm(d, axis=1), faster
             total += free_line_energy(seg, self._ratio, self.line_state[L_REST],
                                       self.line_params[LP_EA]) + self.line_state[L_DRUM]
         if self.tether is not None:
