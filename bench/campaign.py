@@ -33,11 +33,12 @@ def main() -> None:
     spec = parse_spec(ROOT / 'config' / 'campaign.yaml', runs=RUNS, seed=3, overrides=SHORT)
     config_yaml = dump_params_file(spec.config)
     run_one(config_yaml, draw(spec, 0))  # warm the numba cache
-    in_process = []
+    in_process, in_process_cpu = [], []
     for i in range(RUNS):
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         run_one(config_yaml, draw(spec, i))
         in_process.append(time.perf_counter() - t0)
+        in_process_cpu.append(time.process_time() - cpu0)
     import psutil
     from dask.distributed import Client
     rows = []
@@ -66,6 +67,7 @@ def main() -> None:
         'rows': rows,
         'scaling_efficiency_2_workers': two['runs_per_minute'] / (2 * one['runs_per_minute']),
         'in_process_s_per_run_median': statistics.median(in_process),
+        'in_process_cpu_s_per_run_median': statistics.median(in_process_cpu),
         'overhead_s_per_run': one['wall_s'] / RUNS - statistics.mean(in_process),
         'note': 'cluster start-up (1-3 s) excluded; overhead = scheduling, pickling, '
                 'the results file; main_cpu: the client, scheduler and nannies (one '
