@@ -64,6 +64,8 @@ def cache_dirs(source: Path) -> set[Path]:
 
 
 def drop_stale_kernels() -> list[Path]:
-    """`drop_stale` for this package's kernel sources and cache folders."""
-    sources = sorted(Path(__file__).parent.glob('*.py'))
+    """`drop_stale` for this package's kernel sources (its modules that use numba) and their
+    cache folders."""
+    sources = [p for p in sorted(Path(__file__).parent.glob('*.py'))
+               if 'numba' in p.read_text()]
     return drop_stale(sources, cache_dirs(sources[0]))
