@@ -1,16 +1,17 @@
 """Where a dense contact step's time goes, stage by stage: prints one JSON object.
 
-Run: python bench/contact_stages.py. For subdivisions 1, 2 and 4 the default mission
-(config/default.yaml) is run to START_S (the net wrapped on the body, its closing line closed,
-the towing about to start), then STEPS steps are taken with the stages of
-`kernels.advance_contact` called one by one from Python, in its order, each timed less the
-cost of calling a kernel that does nothing: `truss` (tether forces, closing line, velocity
-update, main tether, position update, the bodies), `update_list` (the candidate list's
-check and rebuilds), `self_contact` (the narrow phase and the relaxation), `target_contact`.
-The same steps through `advance_contact` give the same state to the bit (checked, and
-reported as `same_state_as_kernel`), so the stages are the kernel's. Also per step: the
-candidate pairs, the contacts that pushed, the rebuilds; and the speeds of the nodes relative
-to the body's rigid motion (how hard the net sloshes in its wrap: what sets the contact work).
+Run: python bench/contact_stages.py (writes bench/results/contact_stages.json). For
+subdivisions 1, 2 and 4 the default mission (config/default.yaml) is run to START_S (the net
+wrapped on the body, its closing line closed, the towing about to start), then STEPS steps
+are taken with the stages of `kernels.advance_contact` called one by one from Python, in its
+order, each timed less the cost of calling a kernel that does nothing: `truss` (tether
+forces, closing line, velocity update, main tether, position update, the bodies),
+`update_list` (the candidate list's check and rebuilds), `self_contact` (the narrow phase
+and the relaxation), `target_contact`. The same steps through `advance_contact` give the
+same state to the bit (checked, and reported as `same_state_as_kernel`), so the stages are
+the kernel's. Also per step: the candidate pairs, the contacts that pushed, the rebuilds;
+and the speeds of the nodes relative to the body's rigid motion (how hard the net sloshes in
+its wrap: what sets the contact work).
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ from tethernet_ros.physics.target import integrate_target, rigid_motion, target_
 from tethernet_ros.physics.tether import tether_step, thrust_step
 
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
+RESULTS = Path(__file__).resolve().parent / 'results' / 'contact_stages.json'
 START_S = 7.0
 STEPS = 1000
 REPEATS = 3
@@ -162,9 +164,11 @@ def stage_row(subdivisions: int) -> dict:
 def main() -> None:
     kernels.warm_up()
     rows = [stage_row(n) for n in SUBDIVISIONS]
-    print(json.dumps({'benchmark': 'contact_stages', 'case': MISSION.name, 'repeats': REPEATS,
-                      'note': 'wall us per step of each stage, less the call overhead',
-                      'rows': rows}, indent=2))
+    text = json.dumps({'benchmark': 'contact_stages', 'case': MISSION.name, 'repeats': REPEATS,
+                       'note': 'wall us per step of each stage, less the call overhead',
+                       'rows': rows}, indent=2)
+    RESULTS.write_text(text + '\n')
+    print(text)
 
 
 if __name__ == '__main__':
