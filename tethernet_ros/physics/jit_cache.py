@@ -3,9 +3,10 @@
 numba re-checks a cached kernel against the modification time of its own source file only,
 yet compiles every kernel it calls into its own cache entry: after an update that changes
 target.py but not kernels.py, `advance_contact` would load the old target contact from the
-cache and run it. So on import the physics package compares a digest of all its sources with
-the one stamped in each of its cache folders, and where they differ drops the folder's
-cached kernels of this package (numba then compiles them anew, once).
+cache and run it. So on import the physics package compares a digest of its kernel sources
+(its modules that use numba) with the one stamped in each of its cache folders, and where
+they differ drops the folder's cached kernels of this package (numba then compiles them
+anew, once).
 """
 from __future__ import annotations
 
