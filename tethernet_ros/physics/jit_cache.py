@@ -4,7 +4,7 @@ numba re-checks a cached kernel against the modification time of its own source 
 yet compiles every kernel it calls into its own cache entry: after an update that changes
 target.py but not kernels.py, `advance_contact` would load the old target contact from the
 cache and run it. So on import the physics package compares a digest of its kernel sources
-(its modules that use numba) with the one stamped in each of its cache folders, and where
+(its modules that compile with numba) with the one stamped in each of its cache folders, and where
 they differ drops the folder's cached kernels of this package (numba then compiles them
 anew, once).
 """
@@ -18,6 +18,7 @@ from numba.core import caching
 
 STAMP = 'tethernet_ros_physics.sha256'
 CACHE_SUFFIXES = ('.nbi', '.nbc')
+KERNEL_MARKS = ('@njit', 'structref')  # a module with either compiles with numba
 
 
 def sources_digest(sources: Iterable[Path]) -> str:
@@ -65,8 +66,8 @@ def cache_dirs(source: Path) -> set[Path]:
 
 
 def drop_stale_kernels() -> list[Path]:
-    """`drop_stale` for this package's kernel sources (its modules that use numba) and their
-    cache folders."""
+    """`drop_stale` for this package's kernel sources (its modules that compile with numba:
+    jitted functions or structrefs) and their cache folders."""
     sources = [p for p in sorted(Path(__file__).parent.glob('*.py'))
-               if 'numba' in p.read_text()]
+               if any(mark in p.read_text() for mark in KERNEL_MARKS)]
     return drop_stale(sources, cache_dirs(sources[0]))
