@@ -68,6 +68,7 @@ def cache_dirs(source: Path) -> set[Path]:
 def drop_stale_kernels() -> list[Path]:
     """`drop_stale` for this package's kernel sources (its modules that compile with numba:
     jitted functions or structrefs) and their cache folders."""
-    sources = [p for p in sorted(Path(__file__).parent.glob('*.py'))
-               if any(mark in p.read_text() for mark in KERNEL_MARKS)]
+    here = Path(__file__)
+    sources = [p for p in sorted(here.parent.glob('*.py'))
+               if p != here and any(mark in p.read_text() for mark in KERNEL_MARKS)]
     return drop_stale(sources, cache_dirs(sources[0]))
