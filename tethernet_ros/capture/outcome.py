@@ -29,6 +29,7 @@ from tethernet_ros.physics.target import (
     T_IY,
     T_IZ,
     TargetModel,
+    rotation,
 )
 
 CAPTURED, WING_STRIKE, MISSED, NO_WRAP = 'captured', 'wing strike', 'missed', \
@@ -41,20 +42,14 @@ CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz
 
 def rotations(quats: np.ndarray) -> np.ndarray:
     """(T, 3, 3) rotation matrices of (T, 4) quaternions (w, x, y, z)."""
-    if len(quats) == 1:  # one attitude (every record instant): the same arithmetic on floats
-        return np.array([_rotation(*quats[0].tolist())])
+    if len(quats) == 1:  # one attitude (every record instant): the kernel, the same arithmetic
+        return rotation(np.ascontiguousarray(quats[0]))[None]
     w, x, y, z = quats.T
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
         np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
     ], -2)
-
-
-def _rotation(w: float, x: float, y: float, z: float) -> list[list[float]]:
-    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
 
 
 def body_far_face(target: TargetModel, states: np.ndarray, axis: np.ndarray) -> np.ndarray:

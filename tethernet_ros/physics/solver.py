@@ -188,7 +188,7 @@ class Solver:
         total = np.sum(np.cross(self.x, self.model.mass[:, None] * self.v), axis=0)
         total += self.rig.angular_momentum()
         if self.target is not None:
-            t = target_state(self.tstate)
+            t = self._tviews
             total += np.cross(t.position, self.tparams[T_MASS] * t.velocity)
             total += t.angular_momentum
         return total
@@ -197,7 +197,7 @@ class Solver:
         """Linear momentum of net, target and chaser (kg m/s)."""
         total = self.model.mass @ self.v + self.rig.momentum()
         if self.target is not None:
-            total = total + self.tparams[T_MASS] * target_state(self.tstate).velocity
+            total = total + self.tparams[T_MASS] * self._tviews.velocity
         return total
 
 

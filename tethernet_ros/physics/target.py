@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from tethernet_ros.config import Config
-from tethernet_ros.physics.contact import closest_params, point
+from tethernet_ros.physics.contact import PUSHOUT, closest_params, point
 
 STATE_SIZE = 13
 BODY, WING = 0, 1
@@ -221,7 +221,7 @@ def _impulse(v, inv_mass, nodes, weights, count, contact, body, dt):
     iy = inv_i[1, 0] * cx + inv_i[1, 1] * cy + inv_i[1, 2] * cz
     iz = inv_i[2, 0] * cx + inv_i[2, 1] * cy + inv_i[2, 2] * cz
     w = w_net + 1.0 / tparams[T_MASS] + cx * ix + cy * iy + cz * iz
-    target_vn = -gap / dt if gap >= 0.0 else -0.2 * gap / dt
+    target_vn = -gap / dt if gap >= 0.0 else -PUSHOUT * gap / dt
     jn = (target_vn - vn) / w
     if jn <= 0.0:
         return 0.0
