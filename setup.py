@@ -49,6 +49,7 @@ setup(
         'console_scripts': [
             'tethernet = tethernet_ros.cli.main:main',
             'capture_node = tethernet_ros.cli.node:main',
+            'tethernet_gnc_example = tethernet_ros.ros.gnc_example:main',
         ],
     },
 )

@@ -122,6 +122,11 @@ tethernet_capture:
       metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0
+      state_rate_hz: 100.0
+      lockstep: false
+      step_periods: 1
+      command_timeout_s: 0.5
+      command_fallback: builtin
     log:
       enabled: true
       directory: runs

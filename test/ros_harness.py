@@ -123,3 +123,27 @@ class Client:
         self._thread.join(timeout=10.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class GncExampleProcess:
+    """The example GNC node (its console entry point) in the same domain as a capture_node."""
+
+    EXE = Path(sys.executable).parent / 'tethernet_gnc_example'
+
+    def __init__(self, *overrides: str, domain_id: int):
+        args = [str(self.EXE), '--ros-args']
+        for o in overrides:
+            args += ['-p', o]
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id),
+               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+        self.proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+
+    def wait(self, timeout: float) -> int:
+        """Its exit code (a lockstep run ends by itself); killed and raising on a timeout."""
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise TimeoutError(f'tethernet_gnc_example still running after {timeout} s: '
+                               f'{self.proc.stdout.read()}') from None

@@ -236,6 +236,18 @@ class NodeConfig:
     metrics_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of ~/metrics')
     diagnostics_rate_hz: float = spec(2.0, 0.1, 50.0, 'rate of /diagnostics')
     tension_scale_n: float = spec(10.0, 0.01, 1e4, 'tension drawn fully red in the markers')
+    state_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of the target, chaser, tether and '
+                                'closing-line state topics and frame transforms')
+    lockstep: bool = spec(False, doc='advance only when stepped by ~/step (docs/gnc.md, '
+                          '"Lockstep"); the topics then follow simulated time')
+    step_periods: int = spec(1, 1, 1_000_000, 'control periods (solver.record_interval_s '
+                             'each) one ~/step call advances')
+    command_timeout_s: float = spec(0.5, 0.001, 3600.0, 'a wrench or winch command older than '
+                                    'this (simulated s since it arrived) falls back')
+    command_fallback: str = spec('builtin', doc='what a timed-out command falls back to: '
+                                 'builtin (the built-in controller or the mission schedule) or '
+                                 'zero (no thrust or torque; winch at tether.tension_setpoint_n)',
+                                 choices=('builtin', 'zero'))
 
 
 @dataclass(frozen=True)

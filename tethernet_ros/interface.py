@@ -10,6 +10,9 @@ from __future__ import annotations
 NODE_NAME = 'tethernet_capture'
 NODE_NAMESPACE = f'/{NODE_NAME}'
 FRAME_ID = 'launcher'  # every marker and pose is in this frame
+TARGET_FRAME = 'target'  # the target's body frame (origin at its centre of mass)
+CHASER_FRAME = 'chaser'  # the chaser's body frame (origin at its centre of mass)
+WRENCH_FRAMES = (FRAME_ID, CHASER_FRAME)  # frame ids a wrench command may carry
 
 CLOCK = '/clock'
 NET_MARKERS = '~/net_markers'
@@ -18,11 +21,20 @@ BLOCK_ODOM = '~/blocks/block_<k>/odom'
 BLOCK_STATE = '~/blocks/state'
 METRICS = '~/metrics'
 DIAGNOSTICS = '/diagnostics'
+TARGET_ODOM = '~/target/odom'
+CHASER_ODOM = '~/chaser/odom'
+TETHER_STATE = '~/tether/state'
+CLOSING_LINE_STATE = '~/closing_line/state'
+CHASER_WRENCH = '~/chaser/wrench_cmd'   # subscribed: the user's GNC commands
+WINCH_TENSION = '~/tether/winch_tension_cmd'
 
 LAUNCH = '~/launch'
 RESET = '~/reset'
 PAUSE = '~/pause'
 CLOSE = '~/close'
+STEP = '~/step'
+TETHER_JOINT = 'main_tether'    # the JointState names of the two lines
+CLOSING_LINE_JOINT = 'closing_line'
 
 # (name, type, rate, content): the README's topic table
 TOPICS = [
@@ -40,7 +52,24 @@ TOPICS = [
     (METRICS, 'sensor_msgs/msg/JointState', 'node.metrics_rate_hz',
      'deployment and capture metrics, name[k] labels position[k]'),
     (DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'node.diagnostics_rate_hz',
-     'solver health and state'),
+     'solver health and state; the commands received, rejected, clipped and timed out'),
+    (TARGET_ODOM, 'nav_msgs/msg/Odometry', 'node.state_rate_hz',
+     'target: pose in `launcher`, twist in its body frame `target` (velocity, body rates)'),
+    (CHASER_ODOM, 'nav_msgs/msg/Odometry', 'node.state_rate_hz',
+     'chaser: pose in `launcher`, twist in its body frame `chaser` (velocity, body rates)'),
+    (TETHER_STATE, 'sensor_msgs/msg/JointState', 'node.state_rate_hz',
+     f'joint `{TETHER_JOINT}`: position = paid-out length (m), velocity = its rate (m/s), '
+     'effort = tension (N)'),
+    (CLOSING_LINE_STATE, 'sensor_msgs/msg/JointState', 'node.state_rate_hz',
+     f'joint `{CLOSING_LINE_JOINT}`: position = rest length (m), velocity = its rate (m/s), '
+     'effort = tension (N)'),
+]
+# (name, type, what it does): the topics the node subscribes to (docs/gnc.md, "Commands")
+COMMANDS = [
+    (CHASER_WRENCH, 'geometry_msgs/msg/WrenchStamped',
+     f'force (N) and torque (N m) on the chaser, held until replaced; frame_id '
+     f'`{FRAME_ID}` or `{CHASER_FRAME}` (body axes, rotated with the chaser)'),
+    (WINCH_TENSION, 'std_msgs/msg/Float64', 'the main tether winch\'s tension setpoint (N)'),
 ]
 # (name, type, what it does): the README's service table
 SERVICES = [
@@ -49,6 +78,8 @@ SERVICES = [
     (PAUSE, 'std_srvs/srv/SetBool', 'true pauses, false resumes a launched run'),
     (CLOSE, 'std_srvs/srv/Trigger', 'start reeling the closing line in now (a launched run '
      'with closing.enabled, not already closing)'),
+    (STEP, 'std_srvs/srv/Trigger', 'advance node.step_periods control periods and answer '
+     'when done (node.lockstep only)'),
 ]
 
 # markers: namespace `tethernet` ids 0-2, namespace `target` ids 10 and up (body, wings),
@@ -83,6 +114,8 @@ def interface_markdown() -> str:
     """The README's topic and service tables."""
     lines = ['| topic | type | rate | content |', '|---|---|---|---|']
     lines += [f'| `{name}` | `{kind}` | {rate} | {what} |' for name, kind, rate, what in TOPICS]
+    lines += ['', '| subscribed topic | type | content |', '|---|---|---|']
+    lines += [f'| `{name}` | `{kind}` | {what} |' for name, kind, what in COMMANDS]
     lines += ['', '| service | type | does |', '|---|---|---|']
     lines += [f'| `{name}` | `{kind}` | {what} |' for name, kind, what in SERVICES]
     return '\n'.join(lines) + '\n'

@@ -4,7 +4,9 @@ Channels (advertised to Foxglove as usual; log times are simulated time in ns, a
 server's clock follows it):
 - `/tethernet/scene`: foxglove.SceneUpdate (protobuf, live/scene.py);
 - `/tethernet/metrics`: JSON, the deployment metrics by name (null where not finite);
-- `/tethernet/blocks`: JSON, the blocks' positions (m), speeds (m/s) and towing tensions (N).
+- `/tethernet/blocks`: JSON, the blocks' positions (m), speeds (m/s) and towing tensions (N);
+- `/tethernet/transforms`: foxglove.FrameTransforms, `launcher` to the body frames `target`
+  and `chaser`, so the 3D panel can follow the target (its display frame set to `target`).
 Nothing is built or encoded while no client subscribes to a channel.
 """
 from __future__ import annotations
@@ -15,12 +17,14 @@ from collections.abc import Sequence
 import foxglove
 import numpy as np
 from foxglove import messages as fm
+from foxglove.channels import FrameTransformsChannel
 
-from tethernet_ros.live.scene import NetScene
+from tethernet_ros.live.scene import FRAME, NetScene
 
 SCENE_TOPIC = '/tethernet/scene'
 METRICS_TOPIC = '/tethernet/metrics'
 BLOCKS_TOPIC = '/tethernet/blocks'
+TRANSFORMS_TOPIC = '/tethernet/transforms'
 _NUMBERS = {'type': 'object', 'additionalProperties': {'type': ['number', 'null']}}
 _BLOCKS = {'type': 'object', 'properties': {
     'position_m': {'type': 'array', 'items': {'type': 'array', 'items': {'type': 'number'}}},
@@ -48,6 +52,8 @@ class FoxgloveStreamer:
                                                  context=self._context)
         self._blocks_channel = foxglove.Channel(BLOCKS_TOPIC, schema=_BLOCKS,
                                                 context=self._context)
+        self._transforms_channel = FrameTransformsChannel(TRANSFORMS_TOPIC,
+                                                          context=self._context)
         self._scene: NetScene | None = None
         self.closed = False
 
@@ -98,11 +104,27 @@ class FoxgloveStreamer:
                                  log_time=_ns(time_s))
         return True
 
+    def publish_transforms(self, time_s: float, frames: Sequence[tuple[str, np.ndarray]]
+                           ) -> bool:
+        """Each (child frame, pose (7,): position m, quaternion x y z w) as a transform from
+        `launcher`, at simulated time `time_s`. True if a client got them."""
+        if not self._transforms_channel.has_sinks():
+            return False
+        sec, nsec = divmod(_ns(time_s), 1_000_000_000)
+        stamp = fm.Timestamp(sec=sec, nsec=nsec)
+        self._transforms_channel.log(fm.FrameTransforms(transforms=[fm.FrameTransform(
+            timestamp=stamp, parent_frame_id=FRAME, child_frame_id=child,
+            translation=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            rotation=fm.Quaternion(x=float(p[3]), y=float(p[4]), z=float(p[5]), w=float(p[6])))
+            for child, p in frames]), log_time=_ns(time_s))
+        return True
+
     def close(self) -> None:
         """Stop the server and close the channels. Idempotent."""
         if self.closed:
             return
-        for channel in (self._scene_channel, self._metrics_channel, self._blocks_channel):
+        for channel in (self._scene_channel, self._metrics_channel, self._blocks_channel,
+                        self._transforms_channel):
             channel.close()
         self._server.stop()
         self.closed = True

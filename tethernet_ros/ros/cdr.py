@@ -19,6 +19,11 @@ IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # position xyz, orientation
 ZERO_COVARIANCE = np.zeros(36)
 
 
+def stamp(time_s: float) -> tuple[int, int]:
+    """(sec, nanosec) of simulated time `time_s`, rounded to the nearest nanosecond."""
+    return divmod(int(round(time_s * 1e9)), 1_000_000_000)
+
+
 class Writer:
     """A CDR stream: primitives aligned to their size from the start of the payload."""
 

@@ -68,7 +68,7 @@ def clock(time_s: float) -> Clock:
 
 def _stamp(time_s: float) -> tuple[int, int]:
     """(sec, nanosec) of `time_s`, rounded to the nearest nanosecond."""
-    return divmod(int(round(time_s * 1e9)), 1_000_000_000)
+    return cdr.stamp(time_s)
 
 
 def _tension_colours(tension: np.ndarray, scale_n: float) -> np.ndarray:
@@ -186,3 +186,17 @@ def diagnostics(level: bytes, state: str, values: dict, time_s: float) -> Diagno
                               message=state, hardware_id='tethernet_ros',
                               values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
     return DiagnosticArray(header=Header(stamp=stamp(time_s)), status=[status])
+
+
+def commands_status(counts: dict[str, int], last_rejection: str, timeout_s: float,
+                    fallback: str) -> DiagnosticStatus:
+    """The commands' DiagnosticStatus: how many were received, refused (by reason), clipped
+    and timed out in this run (ros/commands.py); WARN once one was refused."""
+    refused = sum(v for k, v in counts.items() if k.startswith('rejected_'))
+    values = {**counts, 'rejected': refused, 'timeout_s': timeout_s, 'fallback': fallback}
+    if last_rejection:
+        values['last_rejection'] = last_rejection
+    return DiagnosticStatus(level=DiagnosticStatus.WARN if refused else DiagnosticStatus.OK,
+                            name=f'{NODE_NAME}: commands', hardware_id='tethernet_ros',
+                            message=f'{refused} refused' if refused else 'ok',
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])

@@ -3,9 +3,11 @@
 ROS wiring only: publishers, services and parameters (names in tethernet_ros.interface; see
 the README's generated tables), the run log's lifecycle and the publishing rates. The run's
 rules and states are CaptureRun's (capture/run.py), the pacing is Pacer's (ros/pacer.py),
-the messages are built in ros/messages.py. The stepping timer and the services run in
+the messages are built in ros/messages.py and ros/bodies.py, the user's commands are
+checked and held by ros/commands.py (docs/gnc.md). The stepping timer and the services run in
 separate callback groups on a MultiThreadedExecutor; one lock guards the run, so a service
-never waits for more than one tick.
+never waits for more than one tick. The command subscriptions share the services' group, so
+a lockstep `~/step` first takes every command already delivered (in the order sent).
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseArray
+from geometry_msgs.msg import PoseArray, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -24,9 +26,10 @@ from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -37,7 +40,9 @@ from tethernet_ros.errors import ConfigError, ModelError
 from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.model import N_BLOCKS
+from tethernet_ros.ros import bodies
 from tethernet_ros.ros import messages as ros_messages
+from tethernet_ros.ros.commands import Commands
 from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 
@@ -64,11 +69,21 @@ class CaptureNode(Node):
         self.pub_block_state = self.create_publisher(JointState, names.BLOCK_STATE, reliable)
         self.pub_metrics = self.create_publisher(JointState, names.METRICS, reliable)
         self.pub_diag = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, reliable)
+        self.pub_target_odom = self.create_publisher(Odometry, names.TARGET_ODOM, reliable)
+        self.pub_chaser_odom = self.create_publisher(Odometry, names.CHASER_ODOM, reliable)
+        self.pub_tether = self.create_publisher(JointState, names.TETHER_STATE, reliable)
+        self.pub_line = self.create_publisher(JointState, names.CLOSING_LINE_STATE, reliable)
         for kind, name, callback in ((Trigger, names.LAUNCH, self._on_launch),
                                      (Trigger, names.RESET, self._on_reset),
                                      (SetBool, names.PAUSE, self._on_pause),
-                                     (Trigger, names.CLOSE, self._on_close)):
+                                     (Trigger, names.CLOSE, self._on_close),
+                                     (Trigger, names.STEP, self._on_step)):
             self.create_service(kind, name, callback, callback_group=self._service_group)
+        self._command_subs = [
+            self.create_subscription(kind, name, callback, reliable, raw=True,
+                                     callback_group=self._service_group)
+            for kind, name, callback in ((WrenchStamped, names.CHASER_WRENCH, self._on_wrench),
+                                         (Float64, names.WINCH_TENSION, self._on_winch))]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.log: RunLog | None = None
         self.live = self._start_live(self.cfg)
@@ -102,6 +117,8 @@ class CaptureNode(Node):
                               tension_scale_n=cfg.node.tension_scale_n)
         self.pacer = Pacer()
         self._schedule = RateSchedule()
+        self.commands = Commands(cfg.tether.tension_setpoint_n)
+        self._line_rate = bodies.RateOf()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._publish_all(force=True)
 
@@ -154,6 +171,8 @@ class CaptureNode(Node):
                 return response
             self.pacer.restart()
             self._open_log()
+            if self.cfg.node.lockstep:  # the state at t = 0, in the log and to the controller
+                self._publish_all(force=True)
             response.success = True
             response.message = f'launched at {self.run.cfg.launch.speed_mps:g} m/s'
         return response
@@ -197,6 +216,80 @@ class CaptureNode(Node):
             response.message = 'paused' if self.run.paused else 'resumed'
         return response
 
+    def _on_step(self, request, response):
+        """Lockstep: advance node.step_periods control periods, publish, then answer."""
+        with self._lock:
+            self._take_commands()
+            run, periods = self.run, self.cfg.node.step_periods
+            why = ('node.lockstep is false: the node steps on its own' if not self.cfg.node.lockstep
+                   else '' if run.running
+                   else f'nothing to step in state "{run.state}"' + (
+                       ' (paused)' if run.paused else ' (run finished)' if run.finished
+                       else f'; call {names.LAUNCH} first' if run.state == 'idle' else ''))
+            if why:
+                response.success, response.message = False, f'step refused: {why}'
+                return response
+            taken = 0
+            for _ in range(periods):
+                if not run.running:
+                    break
+                t0 = time.perf_counter()
+                self._control()
+                taken += run.advance(run.stride)
+                self._wall['solver'] += time.perf_counter() - t0
+                self._publish_due(time.perf_counter())
+            self._end_if_over()
+            response.success = run.state != DIVERGED
+            response.message = (f'{run.error}' if not response.success else
+                                f't = {run.time_s:.6f} s after {taken} steps'
+                                + (f', run finished ({run.state})' if run.finished else ''))
+        return response
+
+    # -- commands -------------------------------------------------------------------------
+    def _take_commands(self) -> None:
+        """Run the callbacks of every command already delivered (lockstep: a step applies
+        every command sent before it, in order)."""
+        for sub in self._command_subs:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    sub.callback(taken[0])
+
+    def _chaser_rotation(self):
+        return bodies.body_state(self.run.solver.rig.chaser, self.run.solver.rig.chaser_params
+                                 ).rotation
+
+    def _on_wrench(self, data: bytes) -> None:
+        msg = deserialize_message(data, WrenchStamped)
+        f, tq = msg.wrench.force, msg.wrench.torque
+        with self._lock:
+            self._log_command(names.CHASER_WRENCH, 'geometry_msgs/msg/WrenchStamped', data)
+            self._refused(self.commands.wrench(self.run, msg.header.frame_id, (f.x, f.y, f.z),
+                                               (tq.x, tq.y, tq.z), self._chaser_rotation()))
+
+    def _on_winch(self, data: bytes) -> None:
+        msg = deserialize_message(data, Float64)
+        with self._lock:
+            self._log_command(names.WINCH_TENSION, 'std_msgs/msg/Float64', data)
+            self._refused(self.commands.winch(self.run, msg.data))
+
+    def _log_command(self, topic: str, type_name: str, data: bytes) -> None:
+        """Every command received goes to the run's log (at the simulated time it arrived)."""
+        if self.log is not None and not self.log.closed:
+            self.log.write(names.resolved(topic), type_name, data,
+                           int(round(self.run.time_s * 1e9)))
+
+    def _refused(self, why: str) -> None:
+        if why:
+            self.get_logger().warn(f'{why} ({self.commands.rejected} refused so far)',
+                                   throttle_duration_sec=2.0)
+
+    def _control(self) -> None:
+        """At a control period: commands timed out, a body-frame wrench re-resolved."""
+        if self.run.running:
+            n = self.cfg.node
+            self.commands.update(self.run, n.command_timeout_s, n.command_fallback,
+                                 self._chaser_rotation())
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         try:
             changed = self.cfg.replace(**{p.name: p.value for p in params})
@@ -213,6 +306,10 @@ class CaptureNode(Node):
             return  # shutting down
         with self._lock:
             now = time.perf_counter()
+            if self.cfg.node.lockstep:  # only ~/step moves the run, and publishes its topics
+                if self._due('diagnostics', self.cfg.node.diagnostics_rate_hz, now, False):
+                    self._emit(self.pub_diag, self._diagnostics(self.run.time_s))
+                return
             if self.run.running:
                 self._advance(now)
             self._publish_due(now)
@@ -232,21 +329,28 @@ class CaptureNode(Node):
             n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
             if n_steps == 0:
                 return
+            self._control()
             taken = run.advance(n_steps)
             stepping = time.perf_counter() - t0
         else:  # as fast as it can: record intervals for FAST_TICK_S, messages due between them
             taken, stepping, deadline = 0, 0.0, now + FAST_TICK_S
             while run.running and time.perf_counter() < deadline:
                 start = time.perf_counter()
+                self._control()
                 taken += run.advance(run.stride)
                 stepping += time.perf_counter() - start
                 self._publish_due(time.perf_counter(), clock=False)  # /clock once a tick
         self._wall['solver'] += stepping
-        if run.state == DIVERGED:
-            self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')
-        else:
+        if run.state != DIVERGED:
             self.pacer.took(now, taken, stepping, run.time_s, factor, period, run.solver.dt_s)
-        if run.state == DIVERGED or run.finished:  # the run is over: the clock stops
+        self._end_if_over()
+
+    def _end_if_over(self) -> None:
+        """Once the run is over (finished or diverged): everything once more, the log closed."""
+        run = self.run
+        if run.state == DIVERGED or run.finished:
+            if run.state == DIVERGED:
+                self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')
             self._publish_all(force=True)
             self.close_log()
 
@@ -255,6 +359,10 @@ class CaptureNode(Node):
         if force:
             self._schedule.sent(name, rate_hz, now)
             return True
+        run = self.run
+        if self.cfg.node.lockstep and name != 'diagnostics':  # on simulated time: periods
+            period_s = run.stride * run.solver.dt_s
+            return (run.solver.steps // run.stride) % max(1, round(1.0 / (rate_hz * period_s))) == 0
         return self._schedule.due(name, rate_hz, now, 1.0 / self.cfg.node.step_rate_hz)
 
     def _publish_all(self, *, force: bool, now: float | None = None, clock: bool = True) -> None:
@@ -289,6 +397,8 @@ class CaptureNode(Node):
             if self.live is not None:
                 self.live.publish_blocks(t, s.x[s.model.block_nodes], blocks.speed_mps,
                                          blocks.towing_n)
+        if self._due('state', n.state_rate_hz, now, force):
+            self._publish_state(t)
         if self._due('metrics', n.metrics_rate_hz, now, force):
             values = run.metrics()
             self._emit(self.pub_metrics, ros_messages.metrics(values, t))
@@ -296,6 +406,35 @@ class CaptureNode(Node):
                 self.live.publish_metrics(t, values)
         if self._due('diagnostics', n.diagnostics_rate_hz, now, force):
             self._emit(self.pub_diag, self._diagnostics(t))
+
+    def _publish_state(self, t: float) -> None:
+        """The target's and the chaser's odometry, the lines' states, the live transforms."""
+        run, s = self.run, self.run.solver
+        frames = []
+        if s.target is not None:
+            target = bodies.body_state(s.tstate, s.tparams)
+            self._emit_serialised(self.pub_target_odom,
+                                  bodies.odometry(target, t, names.TARGET_FRAME),
+                                  ros_messages.ODOMETRY)
+            frames.append((names.TARGET_FRAME, target.pose))
+        rig = s.rig
+        if rig.tether is not None:
+            chaser = bodies.body_state(rig.chaser, rig.chaser_params)
+            self._emit_serialised(self.pub_chaser_odom,
+                                  bodies.odometry(chaser, t, names.CHASER_FRAME),
+                                  ros_messages.ODOMETRY)
+            frames.append((names.CHASER_FRAME, chaser.pose))
+            tether = run.tether_state()
+            self._emit_serialised(self.pub_tether, bodies.tether_state(
+                t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n']),
+                ros_messages.JOINT_STATE)
+        if rig.line is not None:
+            line = run.line_state()
+            rate = self._line_rate.sample(t, line['rest_length_m'])
+            self._emit_serialised(self.pub_line, bodies.closing_line_state(
+                t, line['rest_length_m'], rate, line['tension_n']), ros_messages.JOINT_STATE)
+        if self.live is not None and frames:
+            self.live.publish_transforms(t, frames)
 
     def _diagnostics(self, t: float) -> DiagnosticArray:
         run, pacer = self.run, self.pacer
@@ -316,7 +455,11 @@ class CaptureNode(Node):
                   **{f'wall_{part}_s': f'{spent:.6f}' for part, spent in self._wall.items()}}
         if run.error:
             values['error'] = run.error
-        return ros_messages.diagnostics(level, run.state, values, t)
+        msg = ros_messages.diagnostics(level, run.state, values, t)
+        msg.status.append(ros_messages.commands_status(
+            self.commands.counts, self.commands.last_rejection,
+            self.cfg.node.command_timeout_s, self.cfg.node.command_fallback))
+        return msg
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,210 @@
+"""`tethernet_gnc_example`: an example GNC node flying the towed capture through ROS alone.
+
+It reads only the published state (the target's and the chaser's odometry, the main tether's
+joint state, `~/metrics` for the line's closing) and sends only commands (the chaser's
+wrench, the winch's tension setpoint): a template for a user's own controller
+(docs/gnc.md, "The example GNC node").
+
+The law (`RateDampingLaw`), once the closing line has closed: the chaser thrusts away from
+the target along the line of centres with `thrust_n`, and the winch's tension setpoint is
+modulated against the target's rotation. The tether's pull T at the bridle (r_b from the
+target's centre) puts power T u.(omega x r_b) into the rotation, u the unit vector from the
+target to the chaser; with D the distance of the centres and d the spool-to-bridle length,
+u.r_b = D - d up to a constant, so that power is T q with q = dD/dt - dd/dt, measured from
+the two odometries and the tether's paid-out rate. The setpoint T_mean - gain q, clipped to
+[tension_min_n, tension_max_n], pulls harder while the rotation carries the bridle toward
+the chaser and softer while it carries it away: the pull takes energy out of the rotation
+(a length-rate law after Trushlyakov, Yudintsev and Pikalov 2018). The mean tension is the
+share of the thrust that accelerates the target, thrust_n m_t / (m_t + m_c), so the
+separation is held on average.
+
+It acts on every complete state: all four topics at one stamp. With `lockstep` true it
+also drives capture_node's `~/step` (node.lockstep): it calls `~/launch` and steps, then on
+each new state it commands and steps once, until the run's time reaches `stop_s` or a step
+is refused (the run finished).
+"""
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from tethernet_ros import interface as names
+from tethernet_ros.config import Config
+from tethernet_ros.physics.target import rotation
+
+GNC_NODE_NAME = 'tethernet_gnc_example'
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What the law reads, at one instant (launcher frame)."""
+
+    target_position_m: np.ndarray
+    target_velocity_mps: np.ndarray
+    chaser_position_m: np.ndarray
+    chaser_velocity_mps: np.ndarray
+    paid_out_rate_mps: float
+    closed: bool
+
+
+@dataclass(frozen=True)
+class RateDampingLaw:
+    """Thrust along the line of centres; winch tension modulated by the rotation's power."""
+
+    thrust_n: float = 10.0
+    target_mass_kg: float = Config().target.mass_kg
+    chaser_mass_kg: float = Config().chaser.mass_kg
+    gain_n_s_m: float = 200.0
+    tension_min_n: float = 2.0
+    tension_max_n: float = 28.0
+
+    @property
+    def mean_tension_n(self) -> float:
+        """The tension that holds the separation under `thrust_n` (N)."""
+        m_t, m_c = self.target_mass_kg, self.chaser_mass_kg
+        return self.thrust_n * m_t / (m_t + m_c)
+
+    def command(self, s: Measured) -> tuple[np.ndarray, float | None]:
+        """(force N on the chaser, launcher frame; winch setpoint N or None: not yet)."""
+        if not s.closed:
+            return np.zeros(3), None
+        line = s.chaser_position_m - s.target_position_m
+        u = line / np.linalg.norm(line)
+        q = float(u @ (s.chaser_velocity_mps - s.target_velocity_mps)) - s.paid_out_rate_mps
+        setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s_m * q,
+                                 self.tension_min_n, self.tension_max_n))
+        return self.thrust_n * u, setpoint
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _launcher_velocity(odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
+    """(position, velocity) in the launcher frame (the twist is in body axes)."""
+    p, q, v = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist.linear
+    r = rotation(np.array([q.w, q.x, q.y, q.z]))
+    return np.array([p.x, p.y, p.z]), r @ np.array([v.x, v.y, v.z])
+
+
+class GncExample(Node):
+    """Subscribes to capture_node's state, publishes its commands (and steps it in lockstep)."""
+
+    TOPICS = (('target', Odometry, names.TARGET_ODOM), ('chaser', Odometry, names.CHASER_ODOM),
+              ('tether', JointState, names.TETHER_STATE), ('metrics', JointState, names.METRICS))
+
+    def __init__(self):
+        super().__init__(GNC_NODE_NAME)
+        law = RateDampingLaw()
+        p = {name: self.declare_parameter(name, getattr(law, name)).value
+             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'gain_n_s_m',
+                          'tension_min_n', 'tension_max_n')}
+        self.law = RateDampingLaw(**p)
+        self.lockstep = self.declare_parameter('lockstep', False).value
+        self.stop_s = self.declare_parameter('stop_s', float('inf')).value
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        ns = names.NODE_NAMESPACE
+        self.pub_wrench = self.create_publisher(WrenchStamped, ns + names.CHASER_WRENCH[1:],
+                                                reliable)
+        self.pub_winch = self.create_publisher(Float64, ns + names.WINCH_TENSION[1:], reliable)
+        self._latest: dict[str, object] = {}
+        self._last_ns = -1
+        for key, kind, topic in self.TOPICS:
+            self.create_subscription(kind, names.resolved(topic),
+                                     lambda msg, key=key: self._on_state(key, msg), 100)
+        self._step = self.create_client(Trigger, names.resolved(names.STEP))
+        self.steps = 0
+        self.done = threading.Event()  # lockstep: stop_s reached or the run refused a step
+        self._launched = not self.lockstep
+        if self.lockstep:
+            self._launch = self.create_client(Trigger, names.resolved(names.LAUNCH))
+            self._launch_timer = self.create_timer(0.05, self._try_launch)
+
+    def _try_launch(self) -> None:
+        """Lockstep: launch once the node's services and the state are there, then act."""
+        if self._launch.service_is_ready() and self._step.service_is_ready() and all(
+                self.count_publishers(names.resolved(t)) for _, _, t in self.TOPICS):
+            self._launch_timer.cancel()
+            self._launch.call_async(Trigger.Request()).add_done_callback(self._on_launched)
+
+    def _on_launched(self, future) -> None:
+        answer = future.result()
+        if not answer.success:
+            self.get_logger().error(f'launch refused: {answer.message}')
+            self.done.set()
+            return
+        self._launched = True
+        self._last_ns = 0  # the line is open at t = 0: nothing to command, the first step
+        self._step.call_async(Trigger.Request()).add_done_callback(self._stepped)
+
+    def _on_state(self, key: str, msg) -> None:
+        self._latest[key] = msg
+        stamps = {_stamp_ns(m) for m in self._latest.values()}
+        if not self._launched or len(self._latest) < len(self.TOPICS) or len(stamps) != 1:
+            return  # not a complete state at one instant yet
+        now = stamps.pop()
+        if now <= self._last_ns:
+            return
+        self._last_ns = now
+        self._act(now)
+
+    def _act(self, now_ns: int) -> None:
+        target, chaser = (_launcher_velocity(self._latest[k]) for k in ('target', 'chaser'))
+        metrics = self._latest['metrics']
+        closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
+        tether = self._latest['tether']
+        force, winch = self.law.command(Measured(*target, *chaser, tether.velocity[0], closed))
+        if winch is not None:
+            cmd = WrenchStamped()
+            cmd.header.stamp = self._latest['target'].header.stamp
+            cmd.header.frame_id = names.FRAME_ID
+            cmd.wrench.force.x, cmd.wrench.force.y, cmd.wrench.force.z = map(float, force)
+            self.pub_wrench.publish(cmd)
+            self.pub_winch.publish(Float64(data=winch))
+        if self.lockstep:
+            if now_ns * 1e-9 >= self.stop_s - 1e-9:
+                self.done.set()
+                return
+            self._step.call_async(Trigger.Request()).add_done_callback(self._stepped)
+
+    def _stepped(self, future) -> None:
+        self.steps += 1
+        answer = future.result()
+        if not answer.success:
+            self.get_logger().info(f'stepping stops: {answer.message}')
+            self.done.set()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the example GNC node until shutdown (in lockstep: until stop_s)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = GncExample()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not (node.lockstep and node.done.is_set()):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
