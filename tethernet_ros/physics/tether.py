@@ -99,8 +99,11 @@ def _spool(state, params, d, rate, dt):
     braking = state[S_MODE] == BRAKE
     limit = params[P_BRAKE] if braking else params[P_LIMIT]
     t = ea * (d - paid) / paid + params[P_DAMPING] * rate if d > paid else 0.0
-    if t > limit:  # the spool slips: pay out until the tether holds exactly the limit
-        new_paid = d * ea / (ea + limit)
+    if t > limit:  # the spool slips: it pays out (or holds) and the tether carries the limit
+        # pay out to where the elastic part alone is the limit; when the damping term carried
+        # the tension past it, that length is shorter than the line: the spool holds, it never
+        # reels in (nor below the winch's minimum: it only pays out here)
+        new_paid = max(paid, d * ea / (ea + limit))
         _pay_out(state, S_BRAKE_WORK if braking else S_SLIP_WORK, limit, new_paid - paid, ea)
         paid = new_paid
         t = limit
@@ -110,8 +113,8 @@ def _spool(state, params, d, rate, dt):
         speed = params[P_SPEED] * min(1.0, max(-1.0, (t - set_n) / set_n))
         eps = t / ea
         new_paid = paid + speed * dt / (1.0 + eps)
-        if speed < 0.0:
-            new_paid = max(params[P_MIN], new_paid)
+        if speed < 0.0:  # reel in down to the minimum length, never out to it
+            new_paid = max(min(paid, params[P_MIN]), new_paid)
             state[S_WINCH_WORK] += t * (paid - new_paid) * (1.0 + eps)
         else:
             _pay_out(state, S_SLIP_WORK, t, new_paid - paid, ea)
