@@ -37,7 +37,7 @@ from tethernet_ros.physics.contact import (
 )
 from tethernet_ros.physics.rigging import L_ACTIVE
 from tethernet_ros.physics.target import integrate_target, rigid_motion, target_contact
-from tethernet_ros.physics.tether import tether_step, thrust_step
+from tethernet_ros.physics.tether import tether_step, wrench_step
 
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 RESULTS = Path(__file__).resolve().parent / 'results' / 'contact_stages.json'
@@ -56,8 +56,7 @@ def _forces(net, state, rig, dt):
     if rig.tether_on:
         tether_step(state.x, state.v, net.inv_mass, rig.bridle, rig.chaser, rig.attach_body,
                     rig.tether_state, rig.tether_params, dt)
-        if rig.thrust[0] > 0.0:
-            thrust_step(rig.chaser, rig.thrust[1:4], rig.thrust[0], dt)
+        wrench_step(rig.chaser, rig.wrench, dt)
 
 
 @njit(cache=True)

@@ -35,7 +35,7 @@ def _arrays(solver) -> list[np.ndarray]:
     """Every array the kernels write, of the solver and its rigging."""
     rig = solver.rig
     return [solver.x, solver.v, solver.tension, solver.folded, solver.tstate, solver.events,
-            rig.chaser, rig.line_state, rig.tether_state, rig.thrust]
+            rig.chaser, rig.line_state, rig.tether_state, rig.wrench]
 
 
 def row(subdivisions: int) -> dict:

@@ -100,14 +100,20 @@ tethernet_capture:
       tension_setpoint_n: 10.0
       winch_speed_mps: 0.3
       min_length_m: 20.0
+      setpoint_min_n: 1.0
     chaser:
       mass_kg: 500.0
       size_m: 1.5
       recoil: true
+      max_force_n: 40.0
+      max_torque_nm: 10.0
     towing:
       delay_s: 2.0
       ramp_s: 2.0
       force_n: 10.0
+    detumble:
+      enabled: true
+      done_rate_deg_s: 0.0
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0

@@ -39,8 +39,8 @@ def spool(paid, mode=WINCH, *, limit=30.0, setpoint=10.0, speed=3.0, min_length=
 
 @pytest.mark.parametrize('mode', [WINCH, BRAKE])
 def test_damping_past_the_limit_holds_the_spool_it_never_reels_in(mode):
-    """Elastic part 1.89 N, damping 100 N, limit 30 N (brake 5 N): the old slip branch set the length to where the
-    elastic part alone is the limit, 0.32 m shorter; now the spool holds."""
+    """Elastic part 1.89 N, damping 100 N, limit 30 N (brake 5 N): the old slip branch set
+    the length to where the elastic part alone is the limit, 0.32 m shorter; now it holds."""
     state, params = spool(43.0, mode, damping=100.0, brake=5.0)
     d = 43.0 * (1 + 1.89 / EA)
     t = _spool(state, params, d, 1.0, 0.01)

@@ -195,6 +195,9 @@ class TetherConfig:
                                      'this tension, pay out above it')
     winch_speed_mps: float = spec(0.3, 0.0, 20.0, 'winch speed at full error (T = 0 or 2 T_set)')
     min_length_m: float = spec(20.0, 0.1, 10000.0, 'the winch stops reeling at this length')
+    setpoint_min_n: float = spec(1.0, 0.01, 1e5, 'lowest tension setpoint a command or the '
+                                 'detumble controller may give the winch (the highest: '
+                                 'tension_limit_n)')
 
 
 @dataclass(frozen=True)
@@ -204,6 +207,10 @@ class ChaserConfig:
     mass_kg: float = spec(500.0, 1.0, 1e6, 'chaser mass')
     size_m: float = spec(1.5, 0.1, 50.0, 'edge of the chaser cube (inertia: uniform solid)')
     recoil: bool = spec(True, doc='the chaser starts with the launch recoil: total momentum 0')
+    max_force_n: float = spec(40.0, 0.0, 1e4, 'thrust limit: a commanded force (any direction) '
+                              'is scaled down to this magnitude')
+    max_torque_nm: float = spec(10.0, 0.0, 1e4, 'torque limit: a commanded torque is scaled '
+                                'down to this magnitude')
 
 
 @dataclass(frozen=True)
@@ -213,6 +220,17 @@ class TowingConfig:
     delay_s: float = spec(2.0, 0.0, 600.0, 'thrust starts this long after the line closed')
     ramp_s: float = spec(2.0, 0.0, 600.0, 'linear ramp of the thrust to force_n')
     force_n: float = spec(10.0, 0.0, 1e4, 'chaser thrust away from the target; 0 = no towing')
+
+
+@dataclass(frozen=True)
+class DetumbleConfig:
+    """The built-in detumble controller once the line has closed (docs/gnc.md)."""
+
+    enabled: bool = spec(True, doc='fly the chaser and the winch to bring the target to rest '
+                         '(needs closing.enabled and tether.enabled); false: the towing '
+                         'schedule')
+    done_rate_deg_s: float = spec(0.0, 0.0, 360.0, 'detumbled: the largest rate over 10 s '
+                                  'stays below this; 0 = 10 % of target.spin_rate_deg_s')
 
 
 @dataclass(frozen=True)
@@ -287,6 +305,7 @@ class Config:
     tether: TetherConfig = field(default_factory=TetherConfig)
     chaser: ChaserConfig = field(default_factory=ChaserConfig)
     towing: TowingConfig = field(default_factory=TowingConfig)
+    detumble: DetumbleConfig = field(default_factory=DetumbleConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     run: RunConfig = field(default_factory=RunConfig)
     node: NodeConfig = field(default_factory=NodeConfig)
@@ -404,6 +423,13 @@ def _check_consistency(cfg: Config) -> None:
         hi = FIELDS['launch.speed_mps'].metadata['hi']
         raise ConfigError(f'launch.speed_mps = 0: the blocks would never leave the cabin; '
                           f'allowed (0, {hi:g}]')
+    if cfg.towing.force_n > cfg.chaser.max_force_n:
+        raise ConfigError(f'towing.force_n = {cfg.towing.force_n:g}: must not exceed '
+                          f'chaser.max_force_n = {cfg.chaser.max_force_n:g} (the thrust limit)')
+    if cfg.tether.setpoint_min_n > cfg.tether.tension_limit_n:
+        raise ConfigError(f'tether.setpoint_min_n = {cfg.tether.setpoint_min_n:g}: must not '
+                          f'exceed tether.tension_limit_n = {cfg.tether.tension_limit_n:g} (the '
+                          'setpoint range is [setpoint_min_n, tension_limit_n])')
     if t.enabled and _encloses_launcher(t):
         raise ConfigError(f'target.distance_m = {t.distance_m:g}: the target body '
                           f'(body_x_m = {t.body_x_m:g}) would enclose the launcher at t = 0; '

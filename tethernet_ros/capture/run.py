@@ -24,6 +24,11 @@
   (it slid off); settled, it stays released. secured: closed and never released;
 - the result: 'wing strike' whenever a wing was struck, else 'released', 'secured',
   'captured' (wrapped and holding, not closed), 'missed' or 'contact without wrap';
+- control (docs/gnc.md): at every record instant the chaser's force and torque and the main
+  tether winch's setpoint are set from the built-in behaviour (the detumble controller when
+  detumble.enabled, else the towing schedule and tether.tension_setpoint_n), each part
+  replaced by the external `command()` given for it, if any, until `release_command()`; the
+  result is saturated at `control_limits`;
 - states: idle, then (launched) deploying, contact, captured, closing, secured, towing,
   released or wing strike as the flags say; when finished, the state is the result ('ended'
   for contact without wrap); a DivergenceError stops the run in state 'diverged'. `paused`
@@ -31,6 +36,17 @@
 """
 from __future__ import annotations
 
+import numpy as np
+
+from tethernet_ros.capture.command import (
+    Command,
+    control_limits,
+    saturate,
+    saturate_norm,
+    saturate_setpoint,
+    scalar,
+    vector,
+)
 from tethernet_ros.capture.outcome import CAPTURED as R_CAPTURED
 from tethernet_ros.capture.outcome import MISSED as R_MISSED
 from tethernet_ros.capture.outcome import (
@@ -50,7 +66,13 @@ from tethernet_ros.config import Config
 from tethernet_ros.errors import DivergenceError, TethernetError
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver, steps_per_interval
-from tethernet_ros.physics.target import E_FIRST_CONTACT
+from tethernet_ros.physics.target import (
+    E_FIRST_CONTACT,
+    angular_velocity,
+    inverse_inertia_world,
+    rotation,
+    target_state,
+)
 from tethernet_ros.physics.tether import thrust_n
 
 IDLE, DEPLOYING, CONTACT, CAPTURED, WING_STRIKE, MISSED, DIVERGED, ENDED = (
@@ -90,6 +112,8 @@ class CaptureRun:
         self.closing_start_s: float | None = None
         self.closed_s: float | None = None
         self.released_s: float | None = None
+        self._external: dict[str, np.ndarray | float] = {}  # the held parts of command()
+        self._limits = control_limits(cfg)
         self._evaluate()  # the record instant t = 0
 
     @property
@@ -191,9 +215,112 @@ class CaptureRun:
             self.closed_s = t
             if rig.tether is not None:
                 rig.start_tether_winch()
-        if rig.tether is not None and self.closed_s is not None:
-            tow = self.cfg.towing
-            rig.set_thrust(thrust_n(t, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n))
+        if rig.tether is not None:
+            self._apply_control()
+
+    def _builtin_command(self) -> Command:
+        """The built-in behaviour now: the towing schedule along -launch_axis and the
+        configured winch setpoint."""
+        tow, thrust = self.cfg.towing, 0.0
+        if self.closed_s is not None:
+            thrust = thrust_n(self.time_s, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n)
+        return Command(-thrust * self.model.launch_axis, np.zeros(3),
+                       self.cfg.tether.tension_setpoint_n)
+
+    def _apply_control(self) -> None:
+        """The command in force (external parts over the built-in ones), saturated, to the
+        chaser and the winch."""
+        builtin = self._builtin_command()
+        ext = self._external
+        command, _ = saturate(Command(ext.get('force_n', builtin.force_n),
+                                      ext.get('torque_nm', builtin.torque_nm),
+                                      ext.get('winch_tension_n', builtin.winch_tension_n)),
+                              self._limits)
+        rig = self.solver.rig
+        rig.set_wrench(command.force_n, command.torque_nm)
+        rig.set_winch_setpoint(command.winch_tension_n)
+
+    @property
+    def control_limits(self) -> dict[str, float]:
+        """The limits commands are saturated at (a copy; chaser.*, tether.* keys):
+        max_force_n, max_torque_nm, winch_setpoint_min_n, winch_setpoint_max_n,
+        max_winch_speed_mps, tension_limit_n."""
+        return dict(self._limits)
+
+    def command(self, *, force_n=None, torque_nm=None, winch_tension_n=None) -> dict:
+        """An external command, held until replaced: the chaser's force (N) and torque
+        (N m), 3-vectors in the launcher frame at its centre of mass, and the main tether
+        winch's tension setpoint (N; it acts once the winch has taken over from the brake).
+        None leaves that part as it is. Past a limit a part is saturated, not refused; returns
+        {'force_clipped', 'torque_clipped', 'winch_clipped'} (False for parts not given).
+        RunStateError before launch, after the run finished or without a chaser; InputError
+        naming the field for NaN, infinities or a wrong shape (nothing changes then)."""
+        self._check_commandable('command')
+        parts: dict[str, np.ndarray | float] = {}
+        clipped = {'force_clipped': False, 'torque_clipped': False, 'winch_clipped': False}
+        if force_n is not None:
+            parts['force_n'], clipped['force_clipped'] = saturate_norm(
+                vector('force_n', force_n), self._limits['max_force_n'])
+        if torque_nm is not None:
+            parts['torque_nm'], clipped['torque_clipped'] = saturate_norm(
+                vector('torque_nm', torque_nm), self._limits['max_torque_nm'])
+        if winch_tension_n is not None:
+            parts['winch_tension_n'], clipped['winch_clipped'] = saturate_setpoint(
+                scalar('winch_tension_n', winch_tension_n), self._limits)
+        self._external.update(parts)
+        self._apply_control()
+        return clipped
+
+    def release_command(self) -> None:
+        """Drop every external part: back to the built-in behaviour (RunStateError as
+        `command`)."""
+        self._check_commandable('release the command')
+        self._external.clear()
+        self._apply_control()
+
+    @property
+    def commanded(self) -> bool:
+        """An external command holds some part of the control."""
+        return bool(self._external)
+
+    def _check_commandable(self, what: str) -> None:
+        if self.solver.rig.tether is None:
+            raise RunStateError(f'cannot {what}: no chaser (tether.enabled is false)')
+        if self.state in (IDLE, DIVERGED) or self.finished:
+            raise RunStateError(f'cannot {what} in state "{self.state}"'
+                                + (' (run finished)' if self.finished else
+                                   ': launch first' if self.state == IDLE else ''))
+
+    def chaser_state(self) -> dict[str, np.ndarray] | None:
+        """The chaser now, launcher frame: position_m, quaternion_xyzw (body to launcher),
+        velocity_mps, angular_velocity_rad_s (None without a chaser)."""
+        rig = self.solver.rig
+        return _body_state(rig.chaser, rig.chaser_params) if rig.tether is not None else None
+
+    def target_state(self) -> dict[str, np.ndarray] | None:
+        """The target now, as `chaser_state` (None without a target)."""
+        if self.target is None:
+            return None
+        return _body_state(self.solver.tstate, self.target.params)
+
+    def tether_state(self) -> dict | None:
+        """The main tether now: tension_n, paid_out_m, paid_out_rate_mps (last step; < 0
+        reeling in), mode ('brake' or 'winch'), setpoint_n (None without a tether)."""
+        rig = self.solver.rig
+        if rig.tether is None:
+            return None
+        return {'tension_n': rig.tether_tension_n, 'paid_out_m': rig.tether_paid_out_m,
+                'paid_out_rate_mps': rig.tether_paid_out_rate_mps, 'mode': rig.winch_mode,
+                'setpoint_n': rig.winch_setpoint_n}
+
+    def line_state(self) -> dict | None:
+        """The closing line now: tension_n (at the winches), rest_length_m, closed (None
+        without a line)."""
+        rig = self.solver.rig
+        if rig.line is None:
+            return None
+        return {'tension_n': rig.line_tension_n, 'rest_length_m': rig.line_rest_m,
+                'closed': self.closed_s is not None}
 
     def _result(self) -> str:
         return result(self.solver.events, self.wrap_time_s, closed_s=self.closed_s,
@@ -244,3 +371,13 @@ class CaptureRun:
                                  s.x, s.tstate if self.target is not None else None,
                                  closed=self.closed_s is not None))
 
+
+
+def _body_state(state: np.ndarray, params: np.ndarray) -> dict[str, np.ndarray]:
+    """A rigid body's state (STATE_SIZE,) as read-outs, launcher frame (copies)."""
+    body = target_state(state)
+    q = np.ascontiguousarray(body.quaternion)
+    omega = angular_velocity(inverse_inertia_world(rotation(q), params),
+                             np.ascontiguousarray(body.angular_momentum))
+    return {'position_m': body.position.copy(), 'quaternion_xyzw': q[[1, 2, 3, 0]],
+            'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': omega}

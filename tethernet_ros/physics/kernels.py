@@ -46,7 +46,7 @@ from tethernet_ros.physics.target import (
     target_contact,
     target_state,
 )
-from tethernet_ros.physics.tether import tether_step, thrust_step
+from tethernet_ros.physics.tether import tether_step, wrench_step
 
 
 @njit(cache=True, boundscheck=False)
@@ -240,8 +240,7 @@ def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_
         if rig.tether_on:
             tether_step(state.x, state.v, net.inv_mass, rig.bridle, rig.chaser, rig.attach_body,
                         rig.tether_state, rig.tether_params, dt)
-            if rig.thrust[0] > 0.0:
-                thrust_step(rig.chaser, rig.thrust[1:4], rig.thrust[0], dt)
+            wrench_step(rig.chaser, rig.wrench, dt)
         if self_on:
             if target_on:
                 rigid_motion(target, body)

@@ -30,6 +30,7 @@ from tethernet_ros.physics.tether import (
     BRAKE,
     N_TETHER_PARAMS,
     N_TETHER_STATE,
+    N_WRENCH,
     P_BRAKE,
     P_DAMPING,
     P_EA,
@@ -40,8 +41,12 @@ from tethernet_ros.physics.tether import (
     S_MODE,
     S_PAID,
     S_PEAK,
+    S_RATE,
     S_TENSION,
     S_WINCH_WORK,
+    W_FORCE,
+    W_TORQUE,
+    W_TORQUE_WORK,
     WINCH,
     elastic_energy,
 )
@@ -209,9 +214,10 @@ class Rigging:
         self.chaser_params = chaser.params if chaser else np.ones(N_TPARAMS)
         self.attach_body = chaser.attach_body if chaser else np.zeros(3)
         self.tether_state = tether.state0.copy() if tether else np.zeros(N_TETHER_STATE)
-        self.tether_params = tether.params if tether else np.ones(N_TETHER_PARAMS)
-        self.thrust = np.zeros(4)  # force N, unit direction
-        self.thrust_work_j = 0.0
+        # the run's own copy: the winch's setpoint changes at run time (set_winch_setpoint)
+        self.tether_params = tether.params.copy() if tether else np.ones(N_TETHER_PARAMS)
+        self.wrench = np.zeros(N_WRENCH)  # the chaser's force and torque (tether.W_*)
+        self.force_work_j = 0.0
         self._ratio = np.ones(n_path)
         body = Target(*self._chaser, self.chaser_params, np.zeros((0, N_BOX)),
                       np.zeros(N_EVENTS))
@@ -219,7 +225,7 @@ class Rigging:
             line is not None, self.path, line.is_winch if line else np.zeros(1, np.bool_),
             self.line_params, self.line_state, np.zeros(n_path), np.zeros((n_path, 3)),
             self._ratio, np.zeros(n_path), tether is not None, self.bridle, body,
-            self.attach_body, self.tether_state, self.tether_params, self.thrust)
+            self.attach_body, self.tether_state, self.tether_params, self.wrench)
 
     @property
     def present(self) -> bool:
@@ -235,21 +241,56 @@ class Rigging:
         """The spool's brake hands over to the winch's tension control."""
         self.tether_state[S_MODE] = WINCH
 
-    def set_thrust(self, force_n: float) -> None:
-        """The chaser's thrust (N), away from the target along the launch axis."""
-        self.thrust[0] = force_n
-        self.thrust[1:4] = -self.model.launch_axis
+    def set_wrench(self, force_n: np.ndarray, torque_nm: np.ndarray) -> None:
+        """The chaser's external force (N) through its centre and torque (N m), launcher
+        frame, held until the next call."""
+        self.wrench[W_FORCE:W_FORCE + 3] = force_n
+        self.wrench[W_TORQUE:W_TORQUE + 3] = torque_nm
+
+    def set_winch_setpoint(self, tension_n: float) -> None:
+        """The main tether winch's tension setpoint (N; it acts in WINCH mode)."""
+        self.tether_params[P_SETPOINT] = tension_n
 
     def note_thrust_work(self, chaser_before: np.ndarray) -> None:
-        """Add the thrust's work over the last advance (J), from the chaser's displacement."""
-        if self.thrust[0] > 0.0:
-            self.thrust_work_j += self.thrust[0] * float(
-                (self.chaser[0:3] - chaser_before) @ self.thrust[1:4])
+        """Add the force's work over the last advance (J), from the chaser's displacement."""
+        force = self.wrench[W_FORCE:W_FORCE + 3]
+        if force.any():
+            self.force_work_j += float(force @ (self.chaser[0:3] - chaser_before))
+
+    @property
+    def force_n(self) -> np.ndarray:
+        """The chaser's external force now (N, launcher frame; a copy)."""
+        return self.wrench[W_FORCE:W_FORCE + 3].copy()
+
+    @property
+    def torque_nm(self) -> np.ndarray:
+        """The chaser's external torque now (N m, launcher frame; a copy)."""
+        return self.wrench[W_TORQUE:W_TORQUE + 3].copy()
 
     @property
     def thrust_n(self) -> float:
-        """The chaser's thrust now (N)."""
-        return float(self.thrust[0])
+        """The magnitude of the chaser's thrust now (N)."""
+        return float(np.linalg.norm(self.wrench[W_FORCE:W_FORCE + 3]))
+
+    @property
+    def winch_mode(self) -> str:
+        """'brake' (deployment) or 'winch' (tension control, once the line has closed)."""
+        return 'winch' if self.tether_state[S_MODE] == WINCH else 'brake'
+
+    @property
+    def winch_setpoint_n(self) -> float:
+        """The winch's tension setpoint now (N)."""
+        return float(self.tether_params[P_SETPOINT])
+
+    @property
+    def tether_paid_out_m(self) -> float:
+        """The main tether's paid-out (rest) length (m)."""
+        return float(self.tether_state[S_PAID])
+
+    @property
+    def tether_paid_out_rate_mps(self) -> float:
+        """The paid-out length's rate over the last step (m/s; negative: reeling in)."""
+        return float(self.tether_state[S_RATE])
 
     @property
     def line_rest_m(self) -> float:
@@ -332,7 +373,7 @@ class Rigging:
     def work_in(self) -> float:
         """Work done on the system by the winches and the thrust so far (J)."""
         return float(self.line_state[L_WORK] + self.tether_state[S_WINCH_WORK]
-                     + self.thrust_work_j)
+                     + self.force_work_j + self.wrench[W_TORQUE_WORK])
 
     def momentum(self) -> np.ndarray:
         """The chaser's linear momentum (kg m/s; zero without a tether)."""
@@ -356,7 +397,7 @@ def idle_rig() -> Rig:
     return Rig(False, np.zeros(1, np.int64), np.zeros(1, np.bool_), np.ones(N_LINE_PARAMS),
                np.zeros(N_LINE_STATE), np.zeros(1), np.zeros((1, 3)), np.ones(1), np.zeros(1),
                False, np.zeros(1, np.int64), body, np.zeros(3), np.zeros(N_TETHER_STATE),
-               np.ones(N_TETHER_PARAMS), np.zeros(4))
+               np.ones(N_TETHER_PARAMS), np.zeros(N_WRENCH))
 
 
 def _at_rest() -> np.ndarray:

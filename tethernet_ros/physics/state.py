@@ -200,22 +200,22 @@ class Rig(structref.StructRefProxy):
 
     def __new__(cls, line_on, path, is_winch, line_params, line_state, seg_len, seg_dir, ratio,
                 seg_tension, tether_on, bridle, chaser, attach_body, tether_state,
-                tether_params, thrust):
+                tether_params, wrench):
         """line_on: a closing line; path (m,) int64 node indices of its loop, is_winch (m,)
         bool, line_params (rigging.N_LINE_PARAMS,), line_state (rigging.N_LINE_STATE,);
         seg_len (m,), seg_dir (m, 3), ratio (m,), seg_tension (m,) its per-segment scratch.
         tether_on: a main tether; bridle (k,) int64 nodes sharing its pull; chaser (Target)
         the chaser's rigid body; attach_body (3,) m the spool point in the chaser's frame;
         tether_state (tether.N_TETHER_STATE,), tether_params (tether.N_TETHER_PARAMS,);
-        thrust (4,): force N, then the unit direction."""
+        wrench (tether.N_WRENCH,): the chaser's external force and torque."""
         return _new_rig(bool(line_on), path, is_winch, line_params, line_state, seg_len,
                         seg_dir, ratio, seg_tension, bool(tether_on), bridle, chaser,
-                        attach_body, tether_state, tether_params, thrust)
+                        attach_body, tether_state, tether_params, wrench)
 
 
 _define(Rig, RigType, ('line_on', 'path', 'is_winch', 'line_params', 'line_state', 'seg_len',
                        'seg_dir', 'ratio', 'seg_tension', 'tether_on', 'bridle', 'chaser',
-                       'attach_body', 'tether_state', 'tether_params', 'thrust'))
+                       'attach_body', 'tether_state', 'tether_params', 'wrench'))
 
 
 @njit(cache=True)

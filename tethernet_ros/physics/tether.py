@@ -27,11 +27,15 @@ from tethernet_ros.physics.target import T_MASS, angular_velocity, inverse_inert
 
 BRAKE, WINCH = 0.0, 1.0
 # tether state layout (float64[N_TETHER_STATE])
-S_PAID, S_MODE, S_TENSION, S_BRAKE_WORK, S_WINCH_WORK, S_SLIP_WORK, S_PEAK = 0, 1, 2, 3, 4, 5, 6
-N_TETHER_STATE = 7
+S_PAID, S_MODE, S_TENSION, S_BRAKE_WORK, S_WINCH_WORK, S_SLIP_WORK, S_PEAK, S_RATE = range(8)
+N_TETHER_STATE = 8  # S_RATE: the paid-out length's rate over the last step (m/s)
 # tether params layout (float64[N_TETHER_PARAMS])
 P_EA, P_BRAKE, P_LIMIT, P_SPEED, P_MIN, P_DAMPING, P_SETPOINT = 0, 1, 2, 3, 4, 5, 6
 N_TETHER_PARAMS = 7
+# the chaser's external load (float64[N_WRENCH]): force (N) and torque (N m), launcher frame,
+# and the torque's work so far (J)
+W_FORCE, W_TORQUE, W_TORQUE_WORK = 0, 3, 6
+N_WRENCH = 7
 
 
 @njit(cache=True, boundscheck=False)
@@ -120,6 +124,7 @@ def _spool(state, params, d, rate, dt):
             _pay_out(state, S_SLIP_WORK, t, new_paid - paid, ea)
         paid = new_paid
     t = max(t, 0.0)
+    state[S_RATE] = (paid - state[S_PAID]) / dt
     state[S_PAID] = paid
     state[S_TENSION] = t
     state[S_PEAK] = max(state[S_PEAK], t)
@@ -127,11 +132,23 @@ def _spool(state, params, d, rate, dt):
 
 
 @njit(cache=True, boundscheck=False)
-def thrust_step(chaser, axis, force_n, dt):
-    """The chaser's thrust `force_n` (N) along `axis` (unit), through its centre, one step."""
-    dv = dt * force_n / chaser.params[T_MASS]
+def wrench_step(chaser, wrench, dt):
+    """One step of the chaser's external load `wrench` (W_* layout): the force (N, launcher
+    frame) through its centre and the torque (N m, launcher frame) about it; the torque's work
+    omega . tau dt is added to wrench[W_TORQUE_WORK]."""
     for k in range(3):
-        chaser.velocity[k] += dv * axis[k]
+        f = wrench[W_FORCE + k]
+        if f != 0.0:
+            chaser.velocity[k] += dt * f / chaser.params[T_MASS]
+    tx, ty, tz = wrench[W_TORQUE], wrench[W_TORQUE + 1], wrench[W_TORQUE + 2]
+    if tx != 0.0 or ty != 0.0 or tz != 0.0:
+        ang = chaser.angular_momentum
+        ang[0] += dt * tx
+        ang[1] += dt * ty
+        ang[2] += dt * tz
+        w = angular_velocity(inverse_inertia_world(rotation(chaser.quaternion), chaser.params),
+                             ang)
+        wrench[W_TORQUE_WORK] += dt * (w[0] * tx + w[1] * ty + w[2] * tz)
 
 
 def thrust_n(time_s: float, start_s: float, ramp_s: float, force_n: float) -> float:

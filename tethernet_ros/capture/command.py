@@ -1,0 +1,85 @@
+"""The capture layer's command model: what a controller may ask of the chaser and the main
+tether's winch, checked and saturated at the documented limits (docs/gnc.md, "Commands and
+limits"). Pure functions; `CaptureRun.command` holds the result until replaced.
+
+A command is a chaser force and torque (3-vectors, launcher frame, N and N m, at the chaser's
+centre of mass) and the winch's tension setpoint (N). Non-finite values or a wrong shape are
+refused (InputError naming the field); values past a limit are saturated: a vector is scaled
+down to its limit (its direction kept), the setpoint clipped into its range.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tethernet_ros.config import Config
+from tethernet_ros.errors import InputError
+
+
+@dataclass(frozen=True)
+class Command:
+    """A saturated command: force (3,) N, torque (3,) N m, winch setpoint (N)."""
+
+    force_n: np.ndarray
+    torque_nm: np.ndarray
+    winch_tension_n: float
+
+
+def control_limits(cfg: Config) -> dict[str, float]:
+    """The limits a command is saturated at, from the config (chaser.*, tether.*)."""
+    return {'max_force_n': cfg.chaser.max_force_n,
+            'max_torque_nm': cfg.chaser.max_torque_nm,
+            'winch_setpoint_min_n': cfg.tether.setpoint_min_n,
+            'winch_setpoint_max_n': cfg.tether.tension_limit_n,
+            'max_winch_speed_mps': cfg.tether.winch_speed_mps,
+            'tension_limit_n': cfg.tether.tension_limit_n}
+
+
+def vector(name: str, value) -> np.ndarray:
+    """`value` as a finite float64 (3,) array, or InputError naming `name`."""
+    try:
+        out = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f'{name} = {value!r}: must be 3 finite numbers (x, y, z)') from None
+    if out.shape != (3,):
+        raise InputError(f'{name}: must be 3 numbers (x, y, z), got shape {out.shape}')
+    if not np.isfinite(out).all():
+        raise InputError(f'{name} = {out.tolist()}: must be finite (no NaN or infinity)')
+    return out
+
+
+def scalar(name: str, value) -> float:
+    """`value` as a finite float, or InputError naming `name`."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f'{name} = {value!r}: must be a finite number') from None
+    if not math.isfinite(out):
+        raise InputError(f'{name} = {out}: must be finite (no NaN or infinity)')
+    return out
+
+
+def saturate_norm(v: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
+    """`v` scaled down to magnitude `limit` if longer (direction kept); and whether it was."""
+    norm = float(np.linalg.norm(v))
+    if norm <= limit:
+        return v, False
+    return v * (limit / norm), True
+
+
+def saturate_setpoint(tension_n: float, limits: dict[str, float]) -> tuple[float, bool]:
+    """The setpoint clipped into [winch_setpoint_min_n, winch_setpoint_max_n]; and whether."""
+    lo, hi = limits['winch_setpoint_min_n'], limits['winch_setpoint_max_n']
+    out = min(hi, max(lo, tension_n))
+    return out, out != tension_n
+
+
+def saturate(command: Command, limits: dict[str, float]) -> tuple[Command, dict[str, bool]]:
+    """The command within the limits, and what was clipped ({'force_clipped': ...})."""
+    force, f_clip = saturate_norm(command.force_n, limits['max_force_n'])
+    torque, t_clip = saturate_norm(command.torque_nm, limits['max_torque_nm'])
+    winch, w_clip = saturate_setpoint(command.winch_tension_n, limits)
+    return (Command(force, torque, winch),
+            {'force_clipped': f_clip, 'torque_clipped': t_clip, 'winch_clipped': w_clip})
