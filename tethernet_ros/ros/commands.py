@@ -28,7 +28,7 @@ COUNTERS = ('wrench_received', 'winch_received', 'rejected_not_finite', 'rejecte
             'winch_clipped', 'timed_out')
 
 
-@dataclass
+@dataclass(eq=False)  # compared by identity
 class _Held:
     """A command being held: its values as received and when it arrived (simulated s)."""
 

@@ -42,33 +42,37 @@ from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
 from tethernet_ros.config import Config
-from tethernet_ros.physics.target import rotation
 
 GNC_NODE_NAME = 'tethernet_gnc_example'
 
 
+_DEFAULT = Config()
+
+
 @dataclass(frozen=True)
 class Measured:
-    """What the law reads, at one instant (launcher frame)."""
+    """What the law reads, at one instant (launcher frame, SI)."""
 
+    time_s: float
     target_position_m: np.ndarray
-    target_velocity_mps: np.ndarray
     chaser_position_m: np.ndarray
-    chaser_velocity_mps: np.ndarray
-    paid_out_rate_mps: float
+    paid_out_m: float
+    tension_n: float
     closed: bool
 
 
-@dataclass(frozen=True)
+@dataclass
 class RateDampingLaw:
     """Thrust along the line of centres; winch tension modulated by the rotation's power."""
 
     thrust_n: float = 10.0
-    target_mass_kg: float = Config().target.mass_kg
-    chaser_mass_kg: float = Config().chaser.mass_kg
+    target_mass_kg: float = _DEFAULT.target.mass_kg
+    chaser_mass_kg: float = _DEFAULT.chaser.mass_kg
+    tether_ea_n: float = _DEFAULT.tether.modulus_pa * np.pi / 4 * _DEFAULT.tether.diameter_m ** 2
     gain_n_s_m: float = 200.0
     tension_min_n: float = 2.0
     tension_max_n: float = 28.0
+    _last: tuple[float, float] | None = None  # (time, D - d) of the previous state
 
     @property
     def mean_tension_n(self) -> float:
@@ -81,22 +85,26 @@ class RateDampingLaw:
         if not s.closed:
             return np.zeros(3), None
         line = s.chaser_position_m - s.target_position_m
-        u = line / np.linalg.norm(line)
-        q = float(u @ (s.chaser_velocity_mps - s.target_velocity_mps)) - s.paid_out_rate_mps
+        distance = float(np.linalg.norm(line))
+        # u.r_b = D - d + const, d the stretched tether: s (1 + T / EA) (tension only)
+        lever = distance - s.paid_out_m * (1.0 + s.tension_n / self.tether_ea_n)
+        last, self._last = self._last, (s.time_s, lever)
+        if last is None or s.time_s <= last[0]:
+            return self.thrust_n * line / distance, self.mean_tension_n
+        q = (lever - last[1]) / (s.time_s - last[0])
         setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s_m * q,
                                  self.tension_min_n, self.tension_max_n))
-        return self.thrust_n * u, setpoint
+        return self.thrust_n * line / distance, setpoint
 
 
 def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def _launcher_velocity(odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
-    """(position, velocity) in the launcher frame (the twist is in body axes)."""
-    p, q, v = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist.linear
-    r = rotation(np.array([q.w, q.x, q.y, q.z]))
-    return np.array([p.x, p.y, p.z]), r @ np.array([v.x, v.y, v.z])
+def _position(odom: Odometry) -> np.ndarray:
+    """The body's centre (m, launcher frame)."""
+    p = odom.pose.pose.position
+    return np.array([p.x, p.y, p.z])
 
 
 class GncExample(Node):
@@ -109,8 +117,8 @@ class GncExample(Node):
         super().__init__(GNC_NODE_NAME)
         law = RateDampingLaw()
         p = {name: self.declare_parameter(name, getattr(law, name)).value
-             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'gain_n_s_m',
-                          'tension_min_n', 'tension_max_n')}
+             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'tether_ea_n',
+                          'gain_n_s_m', 'tension_min_n', 'tension_max_n')}
         self.law = RateDampingLaw(**p)
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
@@ -161,11 +169,12 @@ class GncExample(Node):
         self._act(now)
 
     def _act(self, now_ns: int) -> None:
-        target, chaser = (_launcher_velocity(self._latest[k]) for k in ('target', 'chaser'))
+        target, chaser = (_position(self._latest[k]) for k in ('target', 'chaser'))
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
         tether = self._latest['tether']
-        force, winch = self.law.command(Measured(*target, *chaser, tether.velocity[0], closed))
+        force, winch = self.law.command(Measured(now_ns * 1e-9, target, chaser,
+                                                 tether.position[0], tether.effort[0], closed))
         if winch is not None:
             cmd = WrenchStamped()
             cmd.header.stamp = self._latest['target'].header.stamp

@@ -218,8 +218,8 @@ class CaptureNode(Node):
 
     def _on_step(self, request, response):
         """Lockstep: advance node.step_periods control periods, publish, then answer."""
+        self._take_commands()  # each takes the lock itself
         with self._lock:
-            self._take_commands()
             run, periods = self.run, self.cfg.node.step_periods
             why = ('node.lockstep is false: the node steps on its own' if not self.cfg.node.lockstep
                    else '' if run.running

@@ -1,0 +1,264 @@
+"""The GNC interface of capture_node over DDS: state topics, commands, lockstep, the example
+GNC node (docs/gnc.md). The real node from its console entry point; bags read back with
+mcap-ros2-support's decoder."""
+import math
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from tethernet_ros.interface import (
+    CHASER_ODOM,
+    CHASER_WRENCH,
+    CLOCK,
+    CLOSING_LINE_STATE,
+    DIAGNOSTICS,
+    LAUNCH,
+    RESET,
+    STEP,
+    TARGET_ODOM,
+    TETHER_STATE,
+    WINCH_TENSION,
+    resolved,
+)
+
+from conftest import CONFIG_DIR
+from ros_harness import Client, GncExampleProcess, NodeProcess, fresh_domain_id
+
+MISSION = CONFIG_DIR / 'default.yaml'
+STATE_TOPICS = [resolved(t) for t in (TARGET_ODOM, CHASER_ODOM, TETHER_STATE,
+                                      CLOSING_LINE_STATE)]
+
+
+def _t(msg) -> float:
+    stamp = msg.header.stamp if hasattr(msg, 'header') else msg.clock
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def _commands(diag: DiagnosticArray) -> dict:
+    status = next(s for s in diag.status if s.name.endswith('commands'))
+    return {kv.key: kv.value for kv in status.values}
+
+
+class Node:
+    """A capture_node in its own domain with its own log directory, and a client."""
+
+    def __init__(self, *overrides):
+        self.domain = fresh_domain_id()
+        self.logs = Path(tempfile.mkdtemp(prefix='tethernet_test_gnc_'))
+        self.process = NodeProcess(MISSION, f'log.directory:={self.logs}', *overrides,
+                                   domain_id=self.domain)
+        self.client = Client(self.domain)
+        self.client.call(Trigger, resolved(RESET), timeout=60.0)  # waits for the node
+        self.wrench = self.client.node.create_publisher(WrenchStamped, resolved(CHASER_WRENCH),
+                                                        10)
+        self.winch = self.client.node.create_publisher(Float64, resolved(WINCH_TENSION), 10)
+        self._wait_matched()
+
+    def _wait_matched(self, timeout=15.0):
+        deadline = time.monotonic() + timeout
+        while not (self.wrench.get_subscription_count() and self.winch.get_subscription_count()):
+            assert time.monotonic() < deadline, 'the node never subscribed to its commands'
+            time.sleep(0.01)  # polling the graph: no event exists for a match
+
+    def trigger(self, name):
+        return self.client.call(Trigger, resolved(name))
+
+    def send_wrench(self, frame, force, torque=(0.0, 0.0, 0.0)):
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = map(float, force)
+        msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = map(float, torque)
+        self.wrench.publish(msg)
+
+    def send_winch(self, tension_n):
+        self.winch.publish(Float64(data=float(tension_n)))
+
+    def close(self):
+        self.client.close()
+        code = self.process.stop()
+        assert code == 0, self.process.output()
+
+    def bag(self) -> dict:
+        """Topic -> [(log time ns, plain decoded message)] of the node's one run log."""
+        (path,) = self.logs.glob('*/*.mcap')
+        out: dict = {}
+        with open(path, 'rb') as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            for _, channel, message, msg in reader.iter_decoded_messages(log_time_order=True):
+                out.setdefault(channel.topic, []).append((message.log_time, _plain(msg)))
+        return out
+
+
+def _plain(value):
+    """A decoded message as nested tuples of its field values (exact comparison)."""
+    slots = getattr(type(value), '__slots__', None)
+    if slots:
+        return tuple(_plain(getattr(value, s)) for s in slots)
+    if isinstance(value, (list, tuple)):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
+# -- state topics, step, commands -------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def lockstep():
+    node = Node('node.lockstep:=true', 'node.diagnostics_rate_hz:=20.0')
+    yield node
+    node.close()
+
+
+def test_lockstep_publishes_state_when_stepped_and_answers_when_done(lockstep):
+    c = lockstep.client
+    odom = {name: c.subscribe(Odometry, resolved(name)) for name in (TARGET_ODOM, CHASER_ODOM)}
+    lines = {name: c.subscribe(JointState, resolved(name))
+             for name in (TETHER_STATE, CLOSING_LINE_STATE)}
+    clock = c.subscribe(Clock, CLOCK)
+    refused = lockstep.trigger(STEP)
+    assert not refused.success and 'launch' in refused.message
+    assert lockstep.trigger(LAUNCH).success
+    start = odom[TARGET_ODOM].wait_for(lambda m: next((x for x in m if _t(x) == 0.0), None))
+    assert start.header.frame_id == 'launcher' and start.child_frame_id == 'target'
+    w = start.twist.twist.angular
+    assert math.degrees(math.sqrt(w.x ** 2 + w.y ** 2 + w.z ** 2)) == pytest.approx(15.0,
+                                                                                     rel=1e-6)
+    n = len(clock.messages)
+    answer = lockstep.trigger(STEP)
+    assert answer.success
+    t1 = float(answer.message.split()[2])  # to the microsecond
+    assert t1 > 0.0
+    # no step, no time: after the answer, the last clock says t1 (the period's state is out)
+    last = clock.wait_for(lambda m: next((x for x in m[n:] if abs(_t(x) - t1) < 1e-6), None))
+    assert _t(last) == pytest.approx(0.01, abs=0.001)
+    for name, collector in {**odom, **lines}.items():
+        msg = collector.wait_for(lambda m: next((x for x in m if abs(_t(x) - t1) < 1e-6), None))
+        assert msg.header.frame_id == 'launcher'
+        if isinstance(msg, JointState):  # every array filled (rosbags reads it)
+            assert len(msg.name) == len(msg.position) == len(msg.velocity) == len(msg.effort) == 1
+    chaser = odom[CHASER_ODOM].messages[-1]
+    assert chaser.child_frame_id == 'chaser'
+    assert chaser.twist.twist.linear.x < 0.0  # the launch recoil, in body axes
+    tether = lines[TETHER_STATE].messages[-1]
+    assert tether.name == ['main_tether'] and tether.position[0] > 0.0
+
+
+def test_commands_are_checked_counted_and_time_out(lockstep):
+    c = lockstep.client
+    diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
+    assert lockstep.client.set_parameter('node.step_periods', 60).successful  # 0.6 s > 0.5
+    lockstep.send_wrench('launcher', (1.0, math.nan, 0.0))
+    lockstep.send_wrench('world', (1.0, 0.0, 0.0))
+    lockstep.send_winch(math.inf)
+    lockstep.send_wrench('chaser', (1e6, 0.0, 0.0), (0.0, 0.0, 1e6))  # saturated
+    lockstep.send_winch(-5.0)  # below the setpoint range: clipped
+    assert lockstep.trigger(STEP).success  # takes every command sent before it
+    counts = _commands(diag.wait_for(lambda m: next(
+        (d for d in reversed(m) if int(_commands(d)['timed_out']) >= 2), None)))
+    assert counts['rejected_not_finite'] == '2' and counts['rejected_frame'] == '1'
+    assert counts['force_clipped'] == '1' and counts['torque_clipped'] == '1'
+    assert counts['winch_clipped'] == '1' and counts['timed_out'] == '2'
+    assert lockstep.client.set_parameter('node.step_periods', 1).successful
+
+
+# -- bit-identical lockstep runs ---------------------------------------------------------------
+
+def _scripted_run(results: dict, key: str) -> None:
+    """A lockstep run driven by a fixed command sequence: 90 steps of 10 periods."""
+    node = Node('node.lockstep:=true', 'node.step_periods:=10', 'solver.duration_s:=20.0')
+    try:
+        assert node.trigger(LAUNCH).success
+        for k in range(90):
+            if k % 3 == 0:
+                node.send_wrench('launcher', (0.0, 4.0 * math.sin(0.1 * k), 2.0), (0.0, 0.0, 0.5))
+            elif k % 3 == 1:
+                node.send_wrench('chaser', (0.0, 0.0, 3.0), (0.2, 0.0, 0.0))
+            node.send_winch(8.0 + 4.0 * math.cos(0.2 * k))
+            assert node.trigger(STEP).success
+    finally:
+        node.close()
+    results[key] = node.bag()
+
+
+def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
+    results: dict = {}
+    runs = [threading.Thread(target=_scripted_run, args=(results, k)) for k in 'ab']
+    for r in runs:
+        r.start()
+    for r in runs:
+        r.join(timeout=600)
+    a, b = results['a'], results['b']
+    compared = STATE_TOPICS + [resolved(t) for t in ('~/blocks/state', '~/metrics',
+                                                     CHASER_WRENCH, WINCH_TENSION)] + [CLOCK]
+    for topic in compared:
+        assert len(a[topic]) > 0, topic
+        assert a[topic] == b[topic], topic  # every stamp and every value, exactly
+    assert len(a[resolved(WINCH_TENSION)]) == 90  # every command received is in the bag
+    assert len(a[resolved(CHASER_WRENCH)]) == 60
+    # the commands acted: the chaser moved sideways (y), which the mission never does
+    final = a[resolved(CHASER_ODOM)][-1][1]
+    assert final[0][0][0] == pytest.approx(9.36, abs=0.05)  # stamp: 90 x 10 periods
+    assert abs(final[2][0][0][1]) > 0.0  # chaser position y
+
+
+# -- robustness ---------------------------------------------------------------------------------
+
+def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_counting():
+    node = Node('node.diagnostics_rate_hz:=20.0')
+    try:
+        c = node.client
+        diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
+        clock = c.subscribe(Clock, CLOCK)
+        node.send_wrench('launcher', (1.0, 0.0, 0.0))  # before launch: refused
+        assert node.trigger(LAUNCH).success
+        node.send_wrench('launcher', (math.nan, 0.0, 0.0))
+        node.send_wrench('launcher', (0.0, 0.0, 0.0), (math.inf, 0.0, 0.0))
+        node.send_wrench('base_link', (1.0, 0.0, 0.0))
+        node.send_winch(math.nan)
+        node.send_wrench('launcher', (500.0, 0.0, 0.0))  # beyond chaser.max_force_n
+        node.send_winch(1e4)                            # beyond the setpoint range
+
+        def counted(m):
+            return next((_commands(d) for d in reversed(m)
+                         if int(_commands(d)['winch_received']) >= 2
+                         and int(_commands(d)['wrench_received']) >= 5), None)
+        before = diag.wait_for(counted, timeout=30.0)
+        assert before['rejected_state'] == '1' and before['rejected_not_finite'] == '3'
+        assert before['rejected_frame'] == '1' and before['force_clipped'] == '1'
+        assert before['winch_clipped'] == '1'
+        # the flood: 10 000 valid wrenches at 10 kHz (paced on the clock, not slept)
+        msg = WrenchStamped()
+        msg.header.frame_id = 'launcher'
+        msg.wrench.force.y = 1.0
+        start, sent = time.perf_counter(), 0
+        while sent < 10_000:
+            if time.perf_counter() >= start + sent * 1e-4:
+                node.wrench.publish(msg)
+                sent += 1
+        flood_s = time.perf_counter() - start
+        n, t_flood = len(clock.messages), _t(clock.latest())
+        # alive and stepping: the clock goes on after the flood
+        clock.wait_for(lambda m: len(m) > n and _t(m[-1]) > t_flood + 0.2, timeout=30.0)
+        assert node.process.proc.poll() is None
+        after = diag.wait_for(lambda m: next(
+            (_commands(d) for d in reversed(m)
+             if int(_commands(d)['wrench_received']) > int(before['wrench_received'])), None))
+        received = int(after['wrench_received']) - int(before['wrench_received'])
+        assert after['rejected'] == before['rejected']  # the flood's commands were all valid
+        print(f'flood: {sent} sent in {flood_s:.2f} s, {received} taken so far')
+    finally:
+        node.close()
+    out = node.process.output()
+    assert 'refused' in out and out.count('refused so far') < 6  # throttled warnings
