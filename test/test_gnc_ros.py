@@ -176,11 +176,12 @@ def test_commands_are_checked_counted_and_time_out(lockstep):
 # -- bit-identical lockstep runs ---------------------------------------------------------------
 
 def _scripted_run(results: dict, key: str) -> None:
-    """A lockstep run driven by a fixed command sequence: 90 steps of 10 periods."""
+    """A lockstep run driven by a fixed command sequence: 70 steps of 10 periods (7.3 s:
+    deployment, closing, and the winch in tension control at the end)."""
     node = Node('node.lockstep:=true', 'node.step_periods:=10', 'solver.duration_s:=20.0')
     try:
         assert node.trigger(LAUNCH).success
-        for k in range(90):
+        for k in range(70):
             if k % 3 == 0:
                 node.send_wrench('launcher', (0.0, 4.0 * math.sin(0.1 * k), 2.0), (0.0, 0.0, 0.5))
             elif k % 3 == 1:
@@ -205,12 +206,14 @@ def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
     for topic in compared:
         assert len(a[topic]) > 0, topic
         assert a[topic] == b[topic], topic  # every stamp and every value, exactly
-    assert len(a[resolved(WINCH_TENSION)]) == 90  # every command received is in the bag
-    assert len(a[resolved(CHASER_WRENCH)]) == 60
+    assert len(a[resolved(WINCH_TENSION)]) == 70  # every command received is in the bag
+    assert len(a[resolved(CHASER_WRENCH)]) == 47
     # the commands acted: the chaser moved sideways (y), which the mission never does
-    final = a[resolved(CHASER_ODOM)][-1][1]
-    assert final[0][0][0] == pytest.approx(9.36, abs=0.05)  # stamp: 90 x 10 periods
-    assert abs(final[2][0][0][1]) > 0.0  # chaser position y
+    (sec, nanosec), _ = a[resolved(CHASER_ODOM)][-1][1][0]
+    assert sec + 1e-9 * nanosec == pytest.approx(700 * 0.0104, rel=0.01)
+    metrics = dict(zip(*a[resolved('~/metrics')][-1][1][1:3]))
+    assert metrics['closed'] == 1.0  # the winch took the setpoints at the end
+    assert abs(a[resolved(CHASER_ODOM)][-1][1][2][0][0][1]) > 1e-3  # chaser position y
 
 
 # -- robustness ---------------------------------------------------------------------------------
@@ -250,15 +253,75 @@ def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_count
         flood_s = time.perf_counter() - start
         n, t_flood = len(clock.messages), _t(clock.latest())
         # alive and stepping: the clock goes on after the flood
-        clock.wait_for(lambda m: len(m) > n and _t(m[-1]) > t_flood + 0.2, timeout=30.0)
+        later = _t(clock.wait_for(lambda m: len(m) > n and _t(m[-1]) > t_flood + 0.5 and m[-1],
+                                  timeout=30.0))
         assert node.process.proc.poll() is None
         after = diag.wait_for(lambda m: next(
-            (_commands(d) for d in reversed(m)
-             if int(_commands(d)['wrench_received']) > int(before['wrench_received'])), None))
+            (_commands(d) for d in reversed(m) if _t(d) >= later), None))
         received = int(after['wrench_received']) - int(before['wrench_received'])
         assert after['rejected'] == before['rejected']  # the flood's commands were all valid
-        print(f'flood: {sent} sent in {flood_s:.2f} s, {received} taken so far')
+        assert received > 0
+        print(f'flood: {sent} sent in {flood_s:.2f} s, {received} taken (the rest dropped by '
+              'the subscription\'s depth of 10)')
     finally:
         node.close()
     out = node.process.output()
     assert 'refused' in out and out.count('refused so far') < 6  # throttled warnings
+
+
+# -- the example GNC node ------------------------------------------------------------------------
+
+SPAN_S = 60.0
+TOWED = ('node.lockstep:=true', f'solver.duration_s:={SPAN_S}', 'detumble.enabled:=false',
+         'tether.winch_speed_mps:=3.0', 'node.markers_rate_hz:=1.0', 'node.blocks_rate_hz:=1.0')
+
+
+def _rates_deg_s(bag: dict) -> np.ndarray:
+    """(k, 2): simulated time (s) and the target's rate (deg/s) from the bag's odometry."""
+    out = []
+    for _, msg in bag[resolved(TARGET_ODOM)]:
+        (sec, nanosec), _ = msg[0]
+        w = msg[3][0][1]  # twist.twist.angular
+        out.append((sec + 1e-9 * nanosec, math.degrees(math.sqrt(sum(c * c for c in w)))))
+    return np.array(out)
+
+
+def _uncontrolled(results: dict) -> None:
+    node = Node(*TOWED, 'node.step_periods:=100')
+    try:
+        assert node.trigger(LAUNCH).success
+        while 'finished' not in (answer := node.trigger(STEP)).message:
+            assert answer.success, answer.message
+    finally:
+        node.close()
+    results['none'] = node.bag()
+
+
+def _example(results: dict) -> None:
+    node = Node(*TOWED)
+    try:
+        gnc = GncExampleProcess('lockstep:=true', domain_id=node.domain)
+        assert gnc.wait(timeout=900) == 0, gnc.proc.stdout.read()
+    finally:
+        node.close()
+    results['gnc'] = node.bag()
+
+
+def test_the_example_gnc_node_takes_the_spin_out_faster_than_no_control():
+    results: dict = {}
+    runs = [threading.Thread(target=f, args=(results,)) for f in (_uncontrolled, _example)]
+    for r in runs:
+        r.start()
+    for r in runs:
+        r.join(timeout=1200)
+    none, gnc = _rates_deg_s(results['none']), _rates_deg_s(results['gnc'])
+    assert none[-1, 0] == pytest.approx(SPAN_S, abs=0.02) and gnc[-1, 0] == none[-1, 0]
+    window = SPAN_S - 10.0  # the largest rate over the last 10 s: a libration's rate passes 0
+    rate_none = none[none[:, 0] >= window, 1].max()
+    rate_gnc = gnc[gnc[:, 0] >= window, 1].max()
+    print(f'largest target rate over {window:g}-{SPAN_S:g} s: no control {rate_none:.2f} '
+          f'deg/s, example GNC node {rate_gnc:.2f} deg/s (from 15)')
+    assert rate_gnc < 0.8 * rate_none
+    # it flew through the interface: its commands are in the bag, and none were refused
+    assert len(results['gnc'][resolved(CHASER_WRENCH)]) > 1000
+    assert resolved(CHASER_WRENCH) not in results['none']

@@ -42,6 +42,7 @@ from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
 from tethernet_ros.config import Config
+from tethernet_ros.physics.target import rotation
 
 GNC_NODE_NAME = 'tethernet_gnc_example'
 
@@ -53,11 +54,12 @@ _DEFAULT = Config()
 class Measured:
     """What the law reads, at one instant (launcher frame, SI)."""
 
-    time_s: float
     target_position_m: np.ndarray
+    target_velocity_mps: np.ndarray
+    target_rotation: np.ndarray          # (3, 3) body to launcher
+    target_rate_rad_s: np.ndarray        # angular velocity, launcher axes
     chaser_position_m: np.ndarray
-    paid_out_m: float
-    tension_n: float
+    chaser_velocity_mps: np.ndarray
     closed: bool
 
 
@@ -68,11 +70,14 @@ class RateDampingLaw:
     thrust_n: float = 10.0
     target_mass_kg: float = _DEFAULT.target.mass_kg
     chaser_mass_kg: float = _DEFAULT.chaser.mass_kg
-    tether_ea_n: float = _DEFAULT.tether.modulus_pa * np.pi / 4 * _DEFAULT.tether.diameter_m ** 2
-    gain_n_s_m: float = 200.0
+    gain_n_s: float = 400.0
     tension_min_n: float = 2.0
     tension_max_n: float = 28.0
-    _last: tuple[float, float] | None = None  # (time, D - d) of the previous state
+    hold_n_m: float = 1.0          # thrust per m of separation lost since the closing
+    hold_n_s_m: float = 30.0       # thrust per m/s of closing speed
+    max_thrust_n: float = _DEFAULT.chaser.max_force_n
+    _bridle_body: np.ndarray | None = None  # unit direction to the bridle, body axes
+    _separation_m: float = 0.0              # the distance of the centres at the closing
 
     @property
     def mean_tension_n(self) -> float:
@@ -86,39 +91,47 @@ class RateDampingLaw:
             return np.zeros(3), None
         line = s.chaser_position_m - s.target_position_m
         distance = float(np.linalg.norm(line))
-        # u.r_b = D - d + const, d the stretched tether: s (1 + T / EA) (tension only)
-        lever = distance - s.paid_out_m * (1.0 + s.tension_n / self.tether_ea_n)
-        last, self._last = self._last, (s.time_s, lever)
-        if last is None or s.time_s <= last[0]:
-            return self.thrust_n * line / distance, self.mean_tension_n
-        q = (lever - last[1]) / (s.time_s - last[0])
-        setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s_m * q,
+        u = line / distance
+        if self._bridle_body is None:  # at the closing the bridle faces the chaser
+            self._bridle_body = s.target_rotation.T @ u
+            self._separation_m = distance
+        bridle = s.target_rotation @ self._bridle_body
+        power = float(np.cross(bridle, u) @ s.target_rate_rad_s)  # per N and per m of r_b
+        setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s * power,
                                  self.tension_min_n, self.tension_max_n))
-        return self.thrust_n * line / distance, setpoint
+        opening = float(u @ (s.chaser_velocity_mps - s.target_velocity_mps))
+        thrust = np.clip(self.thrust_n + self.hold_n_m * (self._separation_m - distance)
+                         - self.hold_n_s_m * opening, 0.0, self.max_thrust_n)
+        return thrust * u, setpoint
 
 
 def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def _position(odom: Odometry) -> np.ndarray:
-    """The body's centre (m, launcher frame)."""
-    p = odom.pose.pose.position
-    return np.array([p.x, p.y, p.z])
+def _launcher_frame(odom: Odometry) -> tuple[np.ndarray, ...]:
+    """Position, velocity, rotation (body to launcher) and angular velocity of a body, all in
+    launcher axes (the odometry's twist is in body axes)."""
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    v, w = odom.twist.twist.linear, odom.twist.twist.angular
+    r = rotation(np.array([q.w, q.x, q.y, q.z]))
+    return (np.array([p.x, p.y, p.z]), r @ np.array([v.x, v.y, v.z]), r,
+            r @ np.array([w.x, w.y, w.z]))
 
 
 class GncExample(Node):
     """Subscribes to capture_node's state, publishes its commands (and steps it in lockstep)."""
 
     TOPICS = (('target', Odometry, names.TARGET_ODOM), ('chaser', Odometry, names.CHASER_ODOM),
-              ('tether', JointState, names.TETHER_STATE), ('metrics', JointState, names.METRICS))
+              ('metrics', JointState, names.METRICS))
 
     def __init__(self):
         super().__init__(GNC_NODE_NAME)
         law = RateDampingLaw()
         p = {name: self.declare_parameter(name, getattr(law, name)).value
-             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'tether_ea_n',
-                          'gain_n_s_m', 'tension_min_n', 'tension_max_n')}
+             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'gain_n_s',
+                          'tension_min_n', 'tension_max_n', 'hold_n_m', 'hold_n_s_m',
+                          'max_thrust_n')}
         self.law = RateDampingLaw(**p)
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
@@ -169,12 +182,11 @@ class GncExample(Node):
         self._act(now)
 
     def _act(self, now_ns: int) -> None:
-        target, chaser = (_position(self._latest[k]) for k in ('target', 'chaser'))
+        (p_t, v_t, r_t, w_t), (p_c, v_c, _, _) = (_launcher_frame(self._latest[k])
+                                                  for k in ('target', 'chaser'))
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
-        tether = self._latest['tether']
-        force, winch = self.law.command(Measured(now_ns * 1e-9, target, chaser,
-                                                 tether.position[0], tether.effort[0], closed))
+        force, winch = self.law.command(Measured(p_t, v_t, r_t, w_t, p_c, v_c, closed))
         if winch is not None:
             cmd = WrenchStamped()
             cmd.header.stamp = self._latest['target'].header.stamp
