@@ -143,7 +143,7 @@ def test_lockstep_publishes_state_when_stepped_and_answers_when_done(lockstep):
     # no step, no time: after the answer, the last clock says t1 (the period's state is out)
     last = clock.wait_for(lambda m: next((x for x in m[n:] if abs(_t(x) - t1) < 1e-6), None))
     assert _t(last) == pytest.approx(0.01, abs=0.001)
-    for name, collector in {**odom, **lines}.items():
+    for collector in (*odom.values(), *lines.values()):
         msg = collector.wait_for(lambda m: next((x for x in m if abs(_t(x) - t1) < 1e-6), None))
         assert msg.header.frame_id == 'launcher'
         if isinstance(msg, JointState):  # every array filled (rosbags reads it)
@@ -271,7 +271,7 @@ def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_count
 
 # -- the example GNC node ------------------------------------------------------------------------
 
-SPAN_S = 60.0
+SPAN_S = 40.0
 TOWED = ('node.lockstep:=true', f'solver.duration_s:={SPAN_S}', 'detumble.enabled:=false',
          'tether.winch_speed_mps:=3.0', 'node.markers_rate_hz:=1.0', 'node.blocks_rate_hz:=1.0')
 

@@ -1,24 +1,25 @@
 """`tethernet_gnc_example`: an example GNC node flying the towed capture through ROS alone.
 
-It reads only the published state (the target's and the chaser's odometry, the main tether's
-joint state, `~/metrics` for the line's closing) and sends only commands (the chaser's
+It reads only the published state (the target's and the chaser's odometry, and `~/metrics`
+for the closing line's `closed`) and sends only commands (the chaser's
 wrench, the winch's tension setpoint): a template for a user's own controller
 (docs/gnc.md, "The example GNC node").
 
-The law (`RateDampingLaw`), once the closing line has closed: the chaser thrusts away from
-the target along the line of centres with `thrust_n`, and the winch's tension setpoint is
-modulated against the target's rotation. The tether's pull T at the bridle (r_b from the
-target's centre) puts power T u.(omega x r_b) into the rotation, u the unit vector from the
-target to the chaser; with D the distance of the centres and d the spool-to-bridle length,
-u.r_b = D - d up to a constant, so that power is T q with q = dD/dt - dd/dt, measured from
-the two odometries and the tether's paid-out rate. The setpoint T_mean - gain q, clipped to
-[tension_min_n, tension_max_n], pulls harder while the rotation carries the bridle toward
-the chaser and softer while it carries it away: the pull takes energy out of the rotation
-(a length-rate law after Trushlyakov, Yudintsev and Pikalov 2018). The mean tension is the
-share of the thrust that accelerates the target, thrust_n m_t / (m_t + m_c), so the
-separation is held on average.
+The law (`RateDampingLaw`), once the closing line has closed: the chaser thrusts `thrust_n`
+away from the target along the line of centres, and the winch's tension setpoint is
+modulated against the target's rotation. The tether pulls the bridle, at r_b from the
+target's centre, toward the chaser (unit vector u) with tension T: that puts the power
+T (r_b x u).omega into the rotation. The bridle's direction in body axes is taken once, at
+the closing, as the direction to the chaser then (the net's centre, where the bridle sits,
+faces the chaser); from then on r_b = R e_b with the target's attitude R. The setpoint
+T_mean - gain (r_b x u).omega, clipped to [tension_min_n, tension_max_n], pulls harder
+while the pull's torque opposes the rotation and softer while it drives it: on average
+the tether takes energy out of the rotation (a tension law after the dissipative tether
+controls of Trushlyakov, Yudintsev and Pikalov 2018 and Pikalov and Aslanov 2020).
+T_mean = thrust_n m_t / (m_t + m_c) is the tension that holds the separation under the
+thrust.
 
-It acts on every complete state: all four topics at one stamp. With `lockstep` true it
+It acts on every complete state: the three topics at one stamp. With `lockstep` true it
 also drives capture_node's `~/step` (node.lockstep): it calls `~/launch` and steps, then on
 each new state it commands and steps once, until the run's time reaches `stop_s` or a step
 is refused (the run finished).
@@ -55,11 +56,9 @@ class Measured:
     """What the law reads, at one instant (launcher frame, SI)."""
 
     target_position_m: np.ndarray
-    target_velocity_mps: np.ndarray
     target_rotation: np.ndarray          # (3, 3) body to launcher
     target_rate_rad_s: np.ndarray        # angular velocity, launcher axes
     chaser_position_m: np.ndarray
-    chaser_velocity_mps: np.ndarray
     closed: bool
 
 
@@ -73,11 +72,7 @@ class RateDampingLaw:
     gain_n_s: float = 400.0
     tension_min_n: float = 2.0
     tension_max_n: float = 28.0
-    hold_n_m: float = 1.0          # thrust per m of separation lost since the closing
-    hold_n_s_m: float = 30.0       # thrust per m/s of closing speed
-    max_thrust_n: float = _DEFAULT.chaser.max_force_n
     _bridle_body: np.ndarray | None = None  # unit direction to the bridle, body axes
-    _separation_m: float = 0.0              # the distance of the centres at the closing
 
     @property
     def mean_tension_n(self) -> float:
@@ -90,33 +85,26 @@ class RateDampingLaw:
         if not s.closed:
             return np.zeros(3), None
         line = s.chaser_position_m - s.target_position_m
-        distance = float(np.linalg.norm(line))
-        u = line / distance
+        u = line / np.linalg.norm(line)
         if self._bridle_body is None:  # at the closing the bridle faces the chaser
             self._bridle_body = s.target_rotation.T @ u
-            self._separation_m = distance
         bridle = s.target_rotation @ self._bridle_body
         power = float(np.cross(bridle, u) @ s.target_rate_rad_s)  # per N and per m of r_b
         setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s * power,
                                  self.tension_min_n, self.tension_max_n))
-        opening = float(u @ (s.chaser_velocity_mps - s.target_velocity_mps))
-        thrust = np.clip(self.thrust_n + self.hold_n_m * (self._separation_m - distance)
-                         - self.hold_n_s_m * opening, 0.0, self.max_thrust_n)
-        return thrust * u, setpoint
+        return self.thrust_n * u, setpoint
 
 
 def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def _launcher_frame(odom: Odometry) -> tuple[np.ndarray, ...]:
-    """Position, velocity, rotation (body to launcher) and angular velocity of a body, all in
+def _pose_and_rate(odom: Odometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A body's centre (m), rotation (body to launcher) and angular velocity (rad/s), in
     launcher axes (the odometry's twist is in body axes)."""
-    p, q = odom.pose.pose.position, odom.pose.pose.orientation
-    v, w = odom.twist.twist.linear, odom.twist.twist.angular
+    p, q, w = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist.angular
     r = rotation(np.array([q.w, q.x, q.y, q.z]))
-    return (np.array([p.x, p.y, p.z]), r @ np.array([v.x, v.y, v.z]), r,
-            r @ np.array([w.x, w.y, w.z]))
+    return np.array([p.x, p.y, p.z]), r, r @ np.array([w.x, w.y, w.z])
 
 
 class GncExample(Node):
@@ -130,8 +118,7 @@ class GncExample(Node):
         law = RateDampingLaw()
         p = {name: self.declare_parameter(name, getattr(law, name)).value
              for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'gain_n_s',
-                          'tension_min_n', 'tension_max_n', 'hold_n_m', 'hold_n_s_m',
-                          'max_thrust_n')}
+                          'tension_min_n', 'tension_max_n')}
         self.law = RateDampingLaw(**p)
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
@@ -182,11 +169,11 @@ class GncExample(Node):
         self._act(now)
 
     def _act(self, now_ns: int) -> None:
-        (p_t, v_t, r_t, w_t), (p_c, v_c, _, _) = (_launcher_frame(self._latest[k])
-                                                  for k in ('target', 'chaser'))
+        p_t, r_t, w_t = _pose_and_rate(self._latest['target'])
+        p_c, _, _ = _pose_and_rate(self._latest['chaser'])
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
-        force, winch = self.law.command(Measured(p_t, v_t, r_t, w_t, p_c, v_c, closed))
+        force, winch = self.law.command(Measured(p_t, r_t, w_t, p_c, closed))
         if winch is not None:
             cmd = WrenchStamped()
             cmd.header.stamp = self._latest['target'].header.stamp
