@@ -112,6 +112,37 @@ def _plain(value):
     return value
 
 
+# -- the state topics in a simulated run's bag ------------------------------------------------
+
+def test_a_simulated_bag_carries_the_state_topics_as_the_node_publishes_them(tmp_path):
+    from tethernet_ros.capture.simulation import simulate
+    from tethernet_ros.config import load_config
+    from tethernet_ros.ros.export import write_run
+    result = simulate(load_config(MISSION, ['solver.duration_s=6.5']))
+    write_run(result, tmp_path / 'run')
+    with open(tmp_path / 'run' / 'run_0.mcap', 'rb') as fh:  # mcap-ros2-support, no rclpy
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        state = {}
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            if channel.topic in STATE_TOPICS:
+                state.setdefault(channel.topic, []).append(msg)
+    assert {t: len(m) for t, m in state.items()} == dict.fromkeys(STATE_TOPICS,
+                                                                  len(result.time_s))
+    k = -1
+    target, chaser = (state[resolved(n)][k] for n in (TARGET_ODOM, CHASER_ODOM))
+    assert (target.child_frame_id, chaser.child_frame_id) == ('target', 'chaser')
+    p, q = target.pose.pose.position, target.pose.pose.orientation
+    assert [p.x, p.y, p.z] == pytest.approx(result.target_states[k][0:3].tolist(), abs=1e-12)
+    assert [q.w, q.x, q.y, q.z] == pytest.approx(result.target_states[k][6:10].tolist(),
+                                                 abs=1e-12)
+    tether, line = (state[resolved(n)][k] for n in (TETHER_STATE, CLOSING_LINE_STATE))
+    rig = result.rig_history[k]
+    assert tether.name == ['main_tether'] and tether.position[0] == rig['tether_paid_out_m']
+    assert tether.effort[0] == rig['tether_tension_n']
+    assert line.name == ['closing_line'] and line.effort[0] == rig['closing_tension_n']
+    assert line.position[0] == rig['closing_rest_length_m'] < 20.0  # the line has closed
+
+
 # -- state topics, step, commands -------------------------------------------------------------
 
 @pytest.fixture(scope='module')

@@ -52,6 +52,7 @@ class RunResult:
     events_history: np.ndarray | None = None  # (T, N_EVENTS) contact events, target on
     outcome: dict | None = None          # capture outcome, target on
     rig_history: list[dict] | None = None  # closing line and tether metrics, when present
+    #                                        (and the line's rest length)
     chaser_states: np.ndarray | None = None  # (T, 13), tether on
 
     @cached_property
@@ -111,6 +112,8 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         if rigged:
             rig.append(solver.rig.metrics(solver.x, solver.tstate if targeted else None,
                                           closed=run.closed_s is not None))
+            if solver.rig.line is not None:  # for the closing line's state topic
+                rig[-1]['closing_rest_length_m'] = solver.rig.line_rest_m
         if chaser is not None:
             chaser[k] = solver.rig.chaser
         momentum[k] = solver.momentum()

@@ -2,19 +2,23 @@
 
 The same topics, types and rates as capture_node (node.* rates, on simulated time), through
 the same RunLog and message builders, and the same `~/metrics` values (outcome.metric_values
-on each recorded frame), so a replay treats both alike.
+on each recorded frame), so a replay treats both alike. The lines' rates in the state
+topics are taken between recorded frames.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from rclpy.serialization import serialize_message
 
 from tethernet_ros import interface as names
 from tethernet_ros.capture.outcome import metric_values
 from tethernet_ros.capture.simulation import RunResult
 from tethernet_ros.logs.writer import RunLog
+from tethernet_ros.physics.rigging import Rigging
 from tethernet_ros.physics.target import build_target
+from tethernet_ros.ros import bodies
 from tethernet_ros.ros import messages as ros_messages
 
 
@@ -24,10 +28,11 @@ def write_run(result: RunResult, path: Path) -> RunLog:
     n = cfg.node
     every = {name: max(1, int(round(1.0 / (rate * cfg.solver.record_interval_s))))
              for name, rate in (('markers', n.markers_rate_hz), ('blocks', n.blocks_rate_hz),
-                                ('metrics', n.metrics_rate_hz),
+                                ('metrics', n.metrics_rate_hz), ('state', n.state_rate_hz),
                                 ('diagnostics', n.diagnostics_rate_hz))}
     odom_topics = [names.resolved(names.BLOCK_ODOM, k) for k in range(1, 11)]
     metrics = _frame_metrics(result)
+    state = _frame_state(result)
     rig_markers = _frame_rig_markers(result)
     with RunLog(path, cfg, source='tethernet simulate', chunk_bytes=cfg.log.chunk_kib * 1024,
                 flush_s=cfg.log.flush_s) as log:
@@ -53,6 +58,9 @@ def write_run(result: RunResult, path: Path) -> RunLog:
                 for topic, odom in zip(odom_topics, blocks.odometry):
                     emit(topic, odom, t, ros_messages.ODOMETRY)
                 emit(names.BLOCK_STATE, blocks.state, t, ros_messages.JOINT_STATE)
+            if k % every['state'] == 0:
+                for topic, type_name, data in state(k):
+                    emit(topic, data, t, type_name)
             if k % every['metrics'] == 0:
                 emit(names.METRICS, ros_messages.metrics(metrics(k), t), t)
             if k % every['diagnostics'] == 0:
@@ -97,4 +105,35 @@ def _frame_rig_markers(result: RunResult):
             tether_tension_n=rig.get('tether_tension_n', 0.0),
             chaser=result.chaser_states[k] if tether is not None else None,
             chaser_size_m=cfg.chaser.size_m)
+    return at
+
+
+def _frame_state(result: RunResult):
+    """K -> the state topics of recorded frame k: [(topic, type name, serialised)]."""
+    target = build_target(result.config) if result.target_states is not None else None
+    chaser_params = Rigging(result.config, result.model).chaser_params
+    rig = result.rig_history or []
+    paid, rest = (np.array([r.get(key, np.nan) for r in rig]) for key in (
+        'tether_paid_out_m', 'closing_rest_length_m'))
+    paid_rate, rest_rate = (np.gradient(v, result.time_s) if len(v) > 1 else np.zeros_like(v)
+                            for v in (paid, rest))
+
+    def at(k: int) -> list[tuple[str, str, bytes]]:
+        t, out = float(result.time_s[k]), []
+        if target is not None:
+            body = bodies.body_state(result.target_states[k], target.params)
+            out.append((names.TARGET_ODOM, ros_messages.ODOMETRY,
+                        bodies.odometry(body, t, names.TARGET_FRAME)))
+        if result.chaser_states is not None:
+            body = bodies.body_state(result.chaser_states[k], chaser_params)
+            out.append((names.CHASER_ODOM, ros_messages.ODOMETRY,
+                        bodies.odometry(body, t, names.CHASER_FRAME)))
+        if rig and 'tether_paid_out_m' in rig[k]:
+            out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, bodies.tether_state(
+                t, paid[k], paid_rate[k], rig[k]['tether_tension_n'])))
+        if rig and 'closing_rest_length_m' in rig[k]:
+            out.append((names.CLOSING_LINE_STATE, ros_messages.JOINT_STATE,
+                        bodies.closing_line_state(t, rest[k], rest_rate[k],
+                                                  rig[k]['closing_tension_n'])))
+        return out
     return at
