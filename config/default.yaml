@@ -98,7 +98,7 @@ tethernet_capture:
       brake_force_n: 0.5
       tension_limit_n: 30.0
       tension_setpoint_n: 10.0
-      winch_speed_mps: 0.3
+      winch_speed_mps: 3.0
       min_length_m: 20.0
       setpoint_min_n: 1.0
     chaser:
@@ -107,6 +107,7 @@ tethernet_capture:
       recoil: true
       max_force_n: 40.0
       max_torque_nm: 10.0
+      safe_distance_m: 20.0
     towing:
       delay_s: 2.0
       ramp_s: 2.0
@@ -114,6 +115,13 @@ tethernet_capture:
     detumble:
       enabled: true
       done_rate_deg_s: 0.0
+      mean_tension_n: 15.5
+      tension_swing_n: 14.0
+      swing_speed_mps: 0.02
+      hold_gain_per_s2: 0.01
+      hold_damping_per_s: 0.15
+      attitude_gain_per_s2: 0.05
+      attitude_damping_per_s: 0.5
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0

@@ -193,7 +193,8 @@ class TetherConfig:
                                   'pays out (slips), dissipating the excess')
     tension_setpoint_n: float = spec(10.0, 0.01, 1e5, 'winch tension control: reel in below '
                                      'this tension, pay out above it')
-    winch_speed_mps: float = spec(0.3, 0.0, 20.0, 'winch speed at full error (T = 0 or 2 T_set)')
+    winch_speed_mps: float = spec(3.0, 0.0, 20.0, 'winch speed at full error (T = 0 or 2 T_set); '
+                                  'the largest speed it reels at')
     min_length_m: float = spec(20.0, 0.1, 10000.0, 'the winch stops reeling at this length')
     setpoint_min_n: float = spec(1.0, 0.01, 1e5, 'lowest tension setpoint a command or the '
                                  'detumble controller may give the winch (the highest: '
@@ -211,6 +212,8 @@ class ChaserConfig:
                               'is scaled down to this magnitude')
     max_torque_nm: float = spec(10.0, 0.0, 1e4, 'torque limit: a commanded torque is scaled '
                                 'down to this magnitude')
+    safe_distance_m: float = spec(20.0, 0.0, 1e4, 'chaser and target centres closer than this '
+                                  'flag the run (outcome closest_approach_unsafe)')
 
 
 @dataclass(frozen=True)
@@ -231,6 +234,20 @@ class DetumbleConfig:
                          'schedule')
     done_rate_deg_s: float = spec(0.0, 0.0, 360.0, 'detumbled: the largest rate over 10 s '
                                   'stays below this; 0 = 10 % of target.spin_rate_deg_s')
+    mean_tension_n: float = spec(15.5, 0.01, 1e5, 'winch setpoint about which the tension '
+                                 'swings; the thrust along the line matches it')
+    tension_swing_n: float = spec(14.0, 0.0, 1e5, 'setpoint swing: mean_tension_n -/+ this as '
+                                  'the body swings the bridle toward / away from the chaser')
+    swing_speed_mps: float = spec(0.02, 1e-4, 10.0, 'bridle speed along the line at which the '
+                                  'swing is full (below it: proportional)')
+    hold_gain_per_s2: float = spec(0.01, 0.0, 10.0, 'PD stiffness of the chaser\'s position: '
+                                   'separation along the line, offset along the target\'s '
+                                   'angular momentum across it')
+    hold_damping_per_s: float = spec(0.15, 0.0, 10.0, 'PD damping of the chaser\'s position')
+    attitude_gain_per_s2: float = spec(0.05, 0.0, 10.0, 'PD stiffness holding the chaser\'s '
+                                       'spool face toward the bridle')
+    attitude_damping_per_s: float = spec(0.5, 0.0, 10.0, 'PD damping of the chaser\'s '
+                                         'rotation')
 
 
 @dataclass(frozen=True)
@@ -430,6 +447,13 @@ def _check_consistency(cfg: Config) -> None:
         raise ConfigError(f'tether.setpoint_min_n = {cfg.tether.setpoint_min_n:g}: must not '
                           f'exceed tether.tension_limit_n = {cfg.tether.tension_limit_n:g} (the '
                           'setpoint range is [setpoint_min_n, tension_limit_n])')
+    d = cfg.detumble
+    lo, hi = d.mean_tension_n - d.tension_swing_n, d.mean_tension_n + d.tension_swing_n
+    if d.enabled and not cfg.tether.setpoint_min_n <= lo <= hi <= cfg.tether.tension_limit_n:
+        raise ConfigError(f'detumble.mean_tension_n -/+ detumble.tension_swing_n = [{lo:g}, '
+                          f'{hi:g}] N: must lie in the winch\'s setpoint range '
+                          f'[tether.setpoint_min_n, tether.tension_limit_n] = '
+                          f'[{cfg.tether.setpoint_min_n:g}, {cfg.tether.tension_limit_n:g}]')
     if t.enabled and _encloses_launcher(t):
         raise ConfigError(f'target.distance_m = {t.distance_m:g}: the target body '
                           f'(body_x_m = {t.body_x_m:g}) would enclose the launcher at t = 0; '
@@ -451,6 +475,9 @@ def _warn_surprises(cfg: Config) -> None:
                       'will not open', ConfigWarning, stacklevel=2)
     if not t.enabled:
         return
+    why = detumble_refusal(cfg)
+    if why:
+        warnings.warn(why, ConfigWarning, stacklevel=2)
     if cfg.capture.wrap_contact_s >= solver.duration_s:
         warnings.warn(f'capture.wrap_contact_s = {cfg.capture.wrap_contact_s:g} is not shorter '
                       f'than solver.duration_s = {solver.duration_s:g}: no run can be captured',
@@ -463,6 +490,20 @@ def _warn_surprises(cfg: Config) -> None:
                       f'(launch.speed_mps x cos(launch.angle_deg) x duration), short of the '
                       f'target\'s nearest point at {nearest:.3g} m: the net cannot reach it',
                       ConfigWarning, stacklevel=2)
+
+
+def detumble_refusal(cfg: Config) -> str | None:
+    """Why the controller cannot start with this config (None: it can, or it is off)."""
+    if not cfg.detumble.enabled:
+        return None
+    missing = [k for k, on in (('closing.enabled', cfg.closing.enabled),
+                               ('tether.enabled', cfg.tether.enabled)) if not on]
+    if not missing:
+        return None
+    return (f'detumble.enabled = true but {" and ".join(missing)} = false: the detumble '
+            'controller will not start; it flies the chaser and the main tether\'s winch, '
+            'which take the target\'s load only once the closing line has closed the net '
+            'on it (set detumble.enabled=false to fly without it)')
 
 
 def _target_radius(t: TargetConfig) -> float:

@@ -36,6 +36,8 @@
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tethernet_ros.capture.command import (
@@ -46,6 +48,12 @@ from tethernet_ros.capture.command import (
     saturate_setpoint,
     scalar,
     vector,
+)
+from tethernet_ros.capture.detumble import (
+    Sense,
+    detumble_command,
+    momentum_shares,
+    rate_envelope,
 )
 from tethernet_ros.capture.outcome import CAPTURED as R_CAPTURED
 from tethernet_ros.capture.outcome import MISSED as R_MISSED
@@ -62,15 +70,18 @@ from tethernet_ros.capture.outcome import (
 from tethernet_ros.capture.outcome import RELEASED as R_RELEASED
 from tethernet_ros.capture.outcome import SECURED as R_SECURED
 from tethernet_ros.capture.outcome import WING_STRIKE as R_WING_STRIKE
-from tethernet_ros.config import Config
+from tethernet_ros.config import Config, detumble_refusal
 from tethernet_ros.errors import DivergenceError, TethernetError
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver, steps_per_interval
 from tethernet_ros.physics.target import (
     E_FIRST_CONTACT,
+    T_IX,
+    T_MASS,
     angular_velocity,
     inverse_inertia_world,
     rotation,
+    spin_rate_deg_s,
     target_state,
 )
 from tethernet_ros.physics.tether import thrust_n
@@ -114,6 +125,13 @@ class CaptureRun:
         self.released_s: float | None = None
         self._external: dict[str, np.ndarray | float] = {}  # the held parts of command()
         self._limits = control_limits(cfg)
+        self.detumble_refusal = detumble_refusal(cfg)  # why the controller will not start
+        self.detumble_start_s: float | None = None
+        self._separation_ref_m = 0.0
+        self.momentum_shares_at_closing: dict[str, float] | None = None
+        self._rate_t: list[float] = []      # record instants (s) and the target's rate there
+        self._rate: list[float] = []        # (deg/s), for residual_rate_deg_s / detumbled_s
+        self.closest_approach_m = math.inf  # chaser and target centres, record instants
         self._evaluate()  # the record instant t = 0
 
     @property
@@ -187,6 +205,11 @@ class CaptureRun:
         if self.target is None:
             return
         s = self.solver
+        self._rate_t.append(s.time_s)
+        self._rate.append(spin_rate_deg_s(s.tstate, self.target.params))
+        if s.rig.tether is not None and self.state != IDLE:
+            self.closest_approach_m = min(self.closest_approach_m,
+                                          s.rig.chaser_target_distance(s.tstate))
         self.blocks_behind = blocks_behind(self.model, self.target, s.x, s.tstate)
         self.blocks_behind_max = max(self.blocks_behind_max, self.blocks_behind)
         if self.wrap_time_s is None and wrap_condition(self.cfg, self.blocks_behind, s.time_s,
@@ -215,13 +238,23 @@ class CaptureRun:
             self.closed_s = t
             if rig.tether is not None:
                 rig.start_tether_winch()
+                self.momentum_shares_at_closing = momentum_shares(self._sense())
         if rig.tether is not None:
             self._apply_control()
 
     def _builtin_command(self) -> Command:
-        """The built-in behaviour now: the towing schedule along -launch_axis and the
-        configured winch setpoint."""
+        """The built-in behaviour now: the detumble controller from towing.delay_s after
+        closing if detumble.enabled (and it can start), else the towing schedule along
+        -launch_axis and the configured winch setpoint."""
         tow, thrust = self.cfg.towing, 0.0
+        if (self.cfg.detumble.enabled and self.detumble_refusal is None
+                and self.closed_s is not None and self.time_s >= self.closed_s + tow.delay_s):
+            sense = self._sense()
+            if self.detumble_start_s is None:
+                self.detumble_start_s = self.time_s
+                self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
+                                                              - sense.target_position_m))
+            return detumble_command(self.cfg, sense, self._separation_ref_m)
         if self.closed_s is not None:
             thrust = thrust_n(self.time_s, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n)
         return Command(-thrust * self.model.launch_axis, np.zeros(3),
@@ -239,6 +272,20 @@ class CaptureRun:
         rig = self.solver.rig
         rig.set_wrench(command.force_n, command.torque_nm)
         rig.set_winch_setpoint(command.winch_tension_n)
+
+    def _sense(self) -> Sense:
+        """The state the detumble law reads (target, chaser, the tether's ends)."""
+        s, rig = self.solver, self.solver.rig
+        target, chaser = self.target_state(), self.chaser_state()
+        spool, bridle = rig.tether_ends(s.x)
+        axis = rotation(np.ascontiguousarray(rig.chaser[6:10])) @ rig.attach_body
+        return Sense(target['position_m'], target['velocity_mps'],
+                     target['angular_velocity_rad_s'], s.tstate[10:13].copy(),
+                     chaser['position_m'], chaser['velocity_mps'],
+                     chaser['angular_velocity_rad_s'], spool,
+                     axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
+                     float(self.target.params[T_MASS]), float(rig.chaser_params[T_MASS]),
+                     float(rig.chaser_params[T_IX]))
 
     @property
     def control_limits(self) -> dict[str, float]:
@@ -351,7 +398,27 @@ class CaptureRun:
                                  released_s=self.released_s, phases=self.phases()),
                 'capture_quality': capture_quality(self.model, self.target, s.x, s.tstate),
                 'blocks_behind_max': self.blocks_behind_max,
-                'blocks_behind_at_end': self.blocks_behind}
+                'blocks_behind_at_end': self.blocks_behind,
+                **self.detumble_outcome()}
+
+    def detumble_outcome(self) -> dict:
+        """residual_rate_deg_s: the target's largest rate over the last 10 s (record
+        instants); detumbled_s: from when that envelope stays below detumble.done_rate_deg_s
+        (0: 10 % of the initial rate) to now, None if it does not; with a chaser,
+        closest_approach_m of the two centres and closest_approach_unsafe (below
+        chaser.safe_distance_m), and at the line's closing the shares of the target's
+        angular momentum along the pull's line and the centre-to-bridle axis."""
+        done = self.cfg.detumble.done_rate_deg_s or 0.1 * self.cfg.target.spin_rate_deg_s
+        out = rate_envelope(np.array(self._rate_t), np.array(self._rate), done)
+        if self.solver.rig.tether is not None:
+            shares = self.momentum_shares_at_closing or {}
+            out.update(closest_approach_m=self.closest_approach_m,
+                       closest_approach_unsafe=bool(self.closest_approach_m
+                                                    < self.cfg.chaser.safe_distance_m),
+                       momentum_along_line_at_closing=shares.get('along_line'),
+                       momentum_along_bridle_axis_at_closing=shares.get('along_bridle_axis'),
+                       detumble_start_s=self.detumble_start_s)
+        return out
 
     def phases(self) -> dict | None:
         """The outcome keys of the closing line and the tether (None without them)."""

@@ -1,0 +1,127 @@
+"""The detumble controller's acceptance figures and robustness table (issue 19).
+
+Runs the default mission (config/default.yaml) for each case and seed through CaptureRun and
+prints one JSON document (also written to bench/results/detumble.json, or --out):
+per run the outcome's detumble keys, the largest rate over 50-60 s, the peak tether tension
+against tether.tension_limit_n and the wing strike flag; per case the medians. At most two
+processes (the machine is shared), run under `nice`.
+
+    nice -n 5 .venv/bin/python bench/detumble.py                   # acceptance: 180 s, seeds 0-7
+    nice -n 5 .venv/bin/python bench/detumble.py --table           # + the robustness cases
+    .venv/bin/python bench/detumble.py --cases base --seeds 0 1 --duration 60 --set k=v
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from tethernet_ros.capture.run import CaptureRun  # noqa: E402
+from tethernet_ros.config import load_config  # noqa: E402
+
+MISSION = ROOT / 'config' / 'default.yaml'
+RESULTS = ROOT / 'bench' / 'results' / 'detumble.json'
+CASES = {
+    'base': [],
+    'uncontrolled': ['detumble.enabled=false'],
+    'spin 5 deg/s': ['target.spin_rate_deg_s=5'],
+    'spin 30 deg/s': ['target.spin_rate_deg_s=30'],
+    'mass 750 kg': ['target.mass_kg=750'],
+    'mass 3000 kg': ['target.mass_kg=3000'],
+    'axis tilted 45 deg to launch axis': ['target.spin_axis_x=0.7071067811865476',
+                                          'target.spin_axis_z=0.7071067811865476'],
+}
+TABLE = list(CASES)
+
+
+def one(job: tuple[str, list[str], int, float]) -> dict:
+    """One run: the case's overrides, a seed, a duration (s)."""
+    case, overrides, seed, duration = job
+    cfg = load_config(MISSION, [*overrides, f'solver.duration_s={duration}'])
+    run = CaptureRun(cfg, seed=seed)
+    run.launch()
+    start = time.perf_counter()
+    while not run.finished and run.state != 'diverged':
+        run.advance(100 * run.stride)
+    out = run.outcome()
+    t, rate = np.array(run._rate_t), np.array(run._rate)
+    window = (t >= 50.0) & (t <= 60.0)
+    return {'case': case, 'seed': seed, 'state': run.state, 'result': out['result'],
+            'wing_strike': out['wing_strike'],
+            'residual_rate_deg_s': out['residual_rate_deg_s'],
+            'rate_50_60_deg_s': float(rate[window].max()) if window.any() else None,
+            'detumbled_s': out['detumbled_s'],
+            'closest_approach_m': out.get('closest_approach_m'),
+            'tether_peak_tension_n': out.get('tether_peak_tension_n'),
+            'tension_limit_n': cfg.tether.tension_limit_n,
+            'momentum_along_line_at_closing': out.get('momentum_along_line_at_closing'),
+            'momentum_along_bridle_axis_at_closing':
+                out.get('momentum_along_bridle_axis_at_closing'),
+            'closed_s': out.get('closed_s'), 'spin_before_deg_s': out['spin_before_deg_s'],
+            'rate_every_10_s': [float(rate[(t >= a) & (t < a + 10)].max())
+                                for a in np.arange(0.0, t[-1], 10.0)],
+            'wall_s': time.perf_counter() - start}
+
+
+def summary(rows: list[dict]) -> dict:
+    def med(key):
+        vals = [r[key] for r in rows if r[key] is not None]
+        return statistics.median(vals) if vals else None
+
+    return {'runs': len(rows),
+            'secured': sum(r['result'] == 'secured' for r in rows),
+            'wing_strikes': sum(bool(r['wing_strike']) for r in rows),
+            'residual_rate_deg_s_max': max(r['residual_rate_deg_s'] for r in rows),
+            'residual_rate_deg_s_median': med('residual_rate_deg_s'),
+            'rate_50_60_deg_s_max': max((r['rate_50_60_deg_s'] or 0.0) for r in rows),
+            'detumbled_s_median': med('detumbled_s'),
+            'detumbled_runs': sum(r['detumbled_s'] is not None for r in rows),
+            'closest_approach_m_min': min(r['closest_approach_m'] for r in rows),
+            'tether_peak_tension_n_max': max(r['tether_peak_tension_n'] for r in rows),
+            'momentum_along_line_at_closing_median': med('momentum_along_line_at_closing'),
+            'momentum_along_bridle_axis_at_closing_median':
+                med('momentum_along_bridle_axis_at_closing')}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--table', action='store_true', help='every robustness case too')
+    ap.add_argument('--cases', nargs='*', default=None, help=f'of: {", ".join(CASES)}')
+    ap.add_argument('--seeds', nargs='*', type=int, default=list(range(8)))
+    ap.add_argument('--duration', type=float, default=180.0)
+    ap.add_argument('--set', action='append', default=[], help='an extra override key=value')
+    ap.add_argument('--processes', type=int, default=2)
+    ap.add_argument('--out', type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    cases = args.cases or (TABLE if args.table else ['base'])
+    jobs = [(c, [*CASES[c], *args.set], s, args.duration) for c in cases for s in args.seeds]
+    start = time.perf_counter()
+    with get_context('spawn').Pool(min(2, args.processes)) as pool:
+        rows = []
+        for row in pool.imap(one, jobs):
+            rows.append(row)
+            print(f"{row['case']:>36s} seed {row['seed']}: {row['result']}, residual "
+                  f"{row['residual_rate_deg_s']:.2f} deg/s, detumbled_s {row['detumbled_s']}, "
+                  f"closest {row['closest_approach_m']:.1f} m, peak T "
+                  f"{row['tether_peak_tension_n']:.1f} N", file=sys.stderr, flush=True)
+    doc = {'duration_s': args.duration, 'seeds': args.seeds, 'overrides': args.set,
+           'note': 'taken on a shared, loaded 2-core machine; wall_s is for scale only',
+           'wall_s': time.perf_counter() - start,
+           'cases': {c: summary([r for r in rows if r['case'] == c]) for c in cases},
+           'runs': rows}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=1) + '\n')
+    print(json.dumps(doc['cases'], indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
