@@ -20,11 +20,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
 from std_srvs.srv import Trigger  # noqa: E402
 
-from ros_harness import Client, NodeProcess, fresh_domain_id  # noqa: E402
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
 from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.interface import LAUNCH, RESET, STEP, resolved  # noqa: E402
 from tethernet_ros.physics import kernels  # noqa: E402
+
+from ros_harness import Client, NodeProcess, fresh_domain_id  # noqa: E402
 
 MISSION = ROOT / 'config' / 'default.yaml'
 STEPS = 800  # periods: 8.3 s of the default mission

@@ -128,6 +128,19 @@ tethernet_capture:
     run:
       seed: 0
       ensemble: 1
+    sensors:
+      enabled: false
+      rate_hz: 10.0
+      latency_s: 0.1
+      seed: 0
+      position_noise_m: 0.05
+      position_bias_m: 0.02
+      attitude_noise_rad: 0.01
+      attitude_bias_rad: 0.005
+      velocity_noise_mps: 0.01
+      velocity_bias_mps: 0.0
+      rate_noise_rad_s: 0.002
+      rate_bias_rad_s: 0.001
     node:
       real_time_factor: 1.0
       step_rate_hz: 100.0

@@ -29,6 +29,7 @@ from tethernet_ros.interface import (
     RESET,
     STEP,
     TARGET_ODOM,
+    TARGET_RELATIVE,
     TETHER_STATE,
     WINCH_TENSION,
     resolved,
@@ -209,7 +210,8 @@ def test_commands_are_checked_counted_and_time_out(lockstep):
 def _scripted_run(results: dict, key: str) -> None:
     """A lockstep run driven by a fixed command sequence: 70 steps of 10 periods (7.3 s:
     deployment, closing, and the winch in tension control at the end)."""
-    node = Node('node.lockstep:=true', 'node.step_periods:=10', 'solver.duration_s:=20.0')
+    node = Node('node.lockstep:=true', 'node.step_periods:=10', 'solver.duration_s:=20.0',
+                'sensors.enabled:=true')
     try:
         assert node.trigger(LAUNCH).success
         for k in range(70):
@@ -233,7 +235,8 @@ def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
         r.join(timeout=600)
     a, b = results['a'], results['b']
     compared = STATE_TOPICS + [resolved(t) for t in ('~/blocks/state', '~/metrics',
-                                                     CHASER_WRENCH, WINCH_TENSION)] + [CLOCK]
+                                                     CHASER_WRENCH, WINCH_TENSION,
+                                                     TARGET_RELATIVE)] + [CLOCK]
     for topic in compared:
         assert len(a[topic]) > 0, topic
         assert a[topic] == b[topic], topic  # every stamp and every value, exactly
@@ -245,6 +248,30 @@ def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
     metrics = dict(zip(*a[resolved('~/metrics')][-1][1][1:3]))
     assert metrics['closed'] == 1.0  # the winch took the setpoints at the end
     assert abs(a[resolved(CHASER_ODOM)][-1][1][2][0][0][1]) > 1e-3  # chaser position y
+    _check_the_sensor(a)
+
+
+def _check_the_sensor(bag: dict) -> None:
+    """sensors.*: at 10 Hz, 0.1 s late, noisy around the truth (0.05 m white, 0.02 m bias)."""
+    measured = bag[resolved(TARGET_RELATIVE)]
+    truth = {m[0][0]: (m[2][0][0], m[2][0][1]) for _, m in bag[resolved(TARGET_ODOM)]}
+    chaser = {m[0][0]: (m[2][0][0], m[2][0][1]) for _, m in bag[resolved(CHASER_ODOM)]}
+    assert 65 <= len(measured) <= 75  # 7.3 s at 10 Hz
+    errors = []
+    for log_ns, m in measured:
+        (sec, nanosec), frame = m[0]
+        assert (frame, m[1]) == ('chaser', 'target')
+        assert 0.1 <= (log_ns - (sec * 10**9 + nanosec)) * 1e-9 < 0.1 + 0.011  # its latency
+        (p_t, _), (p_c, q_c) = truth[(sec, nanosec)], chaser[(sec, nanosec)]
+        x, y, z, w = q_c
+        r_c = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        expected = r_c.T @ (np.array(p_t) - np.array(p_c))
+        errors.append(np.array(m[2][0][0]) - expected)
+        assert m[2][1][0] == pytest.approx(0.05 ** 2)  # the covariance: the noise's variance
+    spread = np.std(errors, axis=0)
+    assert np.all((0.03 < spread) & (spread < 0.08)), spread  # 0.05 m white noise per axis
 
 
 # -- robustness ---------------------------------------------------------------------------------

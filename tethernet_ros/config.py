@@ -260,6 +260,31 @@ class EnvironmentConfig:
 
 
 @dataclass(frozen=True)
+class SensorsConfig:
+    """The relative navigation sensor of capture_node (`~/sensors/target_relative`,
+    docs/gnc.md): the target's pose and rate seen from the chaser, noisy, biased and late."""
+
+    enabled: bool = spec(False, doc='publish the measurement topic')
+    rate_hz: float = spec(10.0, 0.1, 1000.0, 'measurement rate')
+    latency_s: float = spec(0.1, 0.0, 60.0, 'a measurement is published this long after '
+                            'the instant it describes (its stamp)')
+    seed: int = spec(0, 0, 2**31 - 1, 'seed of the noise and the biases (with run.seed)')
+    position_noise_m: float = spec(0.05, 0.0, 100.0, 'white noise std of the relative '
+                                   'position, per axis')
+    position_bias_m: float = spec(0.02, 0.0, 100.0, 'std of the constant position bias, '
+                                  'drawn once per run, per axis')
+    attitude_noise_rad: float = spec(0.01, 0.0, 3.0, 'white noise std of the relative '
+                                     'attitude (rotation vector), per axis')
+    attitude_bias_rad: float = spec(0.005, 0.0, 3.0, 'std of the constant attitude bias')
+    velocity_noise_mps: float = spec(0.01, 0.0, 100.0, 'white noise std of the relative '
+                                     'velocity, per axis')
+    velocity_bias_mps: float = spec(0.0, 0.0, 100.0, 'std of the constant velocity bias')
+    rate_noise_rad_s: float = spec(0.002, 0.0, 10.0, 'white noise std of the target\'s '
+                                   'body rate, per axis')
+    rate_bias_rad_s: float = spec(0.001, 0.0, 10.0, 'std of the constant rate bias')
+
+
+@dataclass(frozen=True)
 class NodeConfig:
     """The capture node's timing and publishing (applied at once; the CLI ignores them)."""
 
@@ -337,6 +362,7 @@ class Config:
     detumble: DetumbleConfig = field(default_factory=DetumbleConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
     node: NodeConfig = field(default_factory=NodeConfig)
     log: LogConfig = field(default_factory=LogConfig)
     live: LiveConfig = field(default_factory=LiveConfig)

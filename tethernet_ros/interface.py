@@ -27,6 +27,7 @@ TETHER_STATE = '~/tether/state'
 CLOSING_LINE_STATE = '~/closing_line/state'
 CHASER_WRENCH = '~/chaser/wrench_cmd'   # subscribed: the user's GNC commands
 WINCH_TENSION = '~/tether/winch_tension_cmd'
+TARGET_RELATIVE = '~/sensors/target_relative'  # sensors.enabled only
 
 LAUNCH = '~/launch'
 RESET = '~/reset'
@@ -63,6 +64,12 @@ TOPICS = [
     (CLOSING_LINE_STATE, 'sensor_msgs/msg/JointState', 'node.state_rate_hz',
      f'joint `{CLOSING_LINE_JOINT}`: position = rest length (m), velocity = its rate (m/s), '
      'effort = tension (N)'),
+]
+# published only when their config says so (not in every bag): the same columns
+OPTIONAL_TOPICS = [
+    (TARGET_RELATIVE, 'nav_msgs/msg/Odometry', 'sensors.rate_hz',
+     'with sensors.enabled: the target seen from the chaser (frame `chaser`), with seeded '
+     'noise, biases and latency'),
 ]
 # (name, type, what it does): the topics the node subscribes to (docs/gnc.md, "Commands")
 COMMANDS = [
@@ -113,7 +120,8 @@ def resolved(name: str, block: int | None = None) -> str:
 def interface_markdown() -> str:
     """The README's topic and service tables."""
     lines = ['| topic | type | rate | content |', '|---|---|---|---|']
-    lines += [f'| `{name}` | `{kind}` | {rate} | {what} |' for name, kind, rate, what in TOPICS]
+    lines += [f'| `{name}` | `{kind}` | {rate} | {what} |'
+              for name, kind, rate, what in TOPICS + OPTIONAL_TOPICS]
     lines += ['', '| subscribed topic | type | content |', '|---|---|---|']
     lines += [f'| `{name}` | `{kind}` | {what} |' for name, kind, what in COMMANDS]
     lines += ['', '| service | type | does |', '|---|---|---|']

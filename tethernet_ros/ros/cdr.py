@@ -143,15 +143,16 @@ def pose_array(stamp: tuple[int, int], frame_id: str, poses: np.ndarray) -> byte
 
 
 def odometry(stamp: tuple[int, int], frame_id: str, child_frame_id: str, pose: np.ndarray,
-             twist: np.ndarray) -> bytes:
-    """nav_msgs/Odometry: pose (7,), twist (6,: linear, angular), zero covariances."""
+             twist: np.ndarray, pose_covariance: np.ndarray = ZERO_COVARIANCE,
+             twist_covariance: np.ndarray = ZERO_COVARIANCE) -> bytes:
+    """nav_msgs/Odometry: pose (7,), twist (6,: linear, angular), covariances (36,)."""
     w = Writer()
     w.header(stamp, frame_id)
     w.string(child_frame_id)
     w.f64(pose)
-    w.f64(ZERO_COVARIANCE)
+    w.f64(pose_covariance)
     w.f64(twist)
-    w.f64(ZERO_COVARIANCE)
+    w.f64(twist_covariance)
     return w.bytes()
 
 

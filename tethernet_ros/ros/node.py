@@ -45,6 +45,7 @@ from tethernet_ros.ros import messages as ros_messages
 from tethernet_ros.ros.commands import Commands
 from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
+from tethernet_ros.ros.sensing import RelativeSensor
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
 
@@ -73,6 +74,7 @@ class CaptureNode(Node):
         self.pub_chaser_odom = self.create_publisher(Odometry, names.CHASER_ODOM, reliable)
         self.pub_tether = self.create_publisher(JointState, names.TETHER_STATE, reliable)
         self.pub_line = self.create_publisher(JointState, names.CLOSING_LINE_STATE, reliable)
+        self.pub_sensor = self.create_publisher(Odometry, names.TARGET_RELATIVE, reliable)
         for kind, name, callback in ((Trigger, names.LAUNCH, self._on_launch),
                                      (Trigger, names.RESET, self._on_reset),
                                      (SetBool, names.PAUSE, self._on_pause),
@@ -118,6 +120,8 @@ class CaptureNode(Node):
         self.pacer = Pacer()
         self._schedule = RateSchedule()
         self.commands = Commands(cfg.tether.tension_setpoint_n)
+        self.sensor = (RelativeSensor(cfg, run.seed) if cfg.sensors.enabled and
+                       run.target is not None and run.solver.rig.tether is not None else None)
         self._line_rate = bodies.RateOf()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._publish_all(force=True)
@@ -399,6 +403,8 @@ class CaptureNode(Node):
                                          blocks.towing_n)
         if self._due('state', n.state_rate_hz, now, force):
             self._publish_state(t)
+        if self.sensor is not None:
+            self._publish_sensor(t, now)
         if self._due('metrics', n.metrics_rate_hz, now, force):
             values = run.metrics()
             self._emit(self.pub_metrics, ros_messages.metrics(values, t))
@@ -435,6 +441,16 @@ class CaptureNode(Node):
                 t, line['rest_length_m'], rate, line['tension_n']), ros_messages.JOINT_STATE)
         if self.live is not None and frames:
             self.live.publish_transforms(t, frames)
+
+    def _publish_sensor(self, t: float, now: float) -> None:
+        """A measurement when one is due at sensors.rate_hz; those whose latency passed."""
+        if self.run.state != 'idle' and self._due('sensors', self.run.cfg.sensors.rate_hz,
+                                                 now, False):
+            s = self.run.solver
+            self.sensor.sample(t, bodies.body_state(s.tstate, s.tparams),
+                               bodies.body_state(s.rig.chaser, s.rig.chaser_params))
+        for data in self.sensor.due(t):
+            self._emit_serialised(self.pub_sensor, data, ros_messages.ODOMETRY)
 
     def _diagnostics(self, t: float) -> DiagnosticArray:
         run, pacer = self.run, self.pacer

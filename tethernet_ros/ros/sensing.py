@@ -70,14 +70,9 @@ class RelativeSensor:
         twist = np.empty(6)
         twist[0:3] = r_c.T @ (r_t @ target.twist[0:3] - r_c @ chaser.twist[0:3]) + error[6:9]
         twist[3:6] = target.twist[3:6] + error[9:12]
-        w = cdr.Writer()
-        w.header(cdr.stamp(time_s), CHASER_FRAME)
-        w.string(TARGET_FRAME)
-        w.f64(pose)
-        w.f64(self._covariance)
-        w.f64(twist)
-        w.f64(self._twist_covariance)
-        self._pending.append((time_s, w.bytes()))
+        self._pending.append((time_s, cdr.odometry(
+            cdr.stamp(time_s), CHASER_FRAME, TARGET_FRAME, pose, twist, self._covariance,
+            self._twist_covariance)))
 
     def due(self, time_s: float) -> list[bytes]:
         """The measurements whose latency has passed by `time_s`, oldest first."""
