@@ -302,6 +302,8 @@ class CaptureNode(Node):
         self.cfg = changed
         if any(p.name == 'node.step_rate_hz' for p in params):
             self._timer.timer_period_ns = int(1e9 / changed.node.step_rate_hz)
+        if any(p.name == 'node.lockstep' for p in params):
+            self.pacer.restart()  # leaving lockstep: no wall time is owed for the steps
         return SetParametersResult(successful=True)
 
     # -- stepping -------------------------------------------------------------------------
