@@ -13,6 +13,7 @@ import json
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -53,10 +54,15 @@ def over_dds(periods_per_call: int) -> list[float]:
     try:
         client.call(Trigger, resolved(RESET), timeout=60.0)
         assert client.call(Trigger, resolved(LAUNCH)).success
+        step = client.node.create_client(Trigger, resolved(STEP))  # one client, as a
+        assert step.wait_for_service(timeout_sec=30.0)          # controller holds it
         out = []
         for _ in range(STEPS // periods_per_call):
+            done = threading.Event()
             t0 = time.perf_counter()
-            assert client.call(Trigger, resolved(STEP)).success
+            future = step.call_async(Trigger.Request())
+            future.add_done_callback(lambda _, done=done: done.set())
+            assert done.wait(30.0) and future.result().success
             out.append(time.perf_counter() - t0)
         return out
     finally:
