@@ -1,8 +1,11 @@
 # The default mission: the paper's baseline launch (170 g blocks, 30 m/s) at a 2 x 2 x 3 m body
 # with two solar wings, 40 m down range, spinning at 15 deg/s; self-contact and target contact
 # on; the closing line closes the net behind the body, the main tether holds it to the chaser,
-# and the chaser tows (docs/model.md, sections 10-12). 20 s: deployment, wrap, closing (about
-# 5.5 s) and the first 10 s of towing; `--set solver.duration_s=60` for the detumbling.
+# and the chaser flies the detumble controller on the tether (docs/model.md, sections 10-12;
+# docs/gnc.md). 180 s: deployment, wrap, closing (about 5.5 s) and the detumbling (the target's
+# rate below 10 % of its initial one from about 160 s); the node at 1.25x real time, so the
+# demo (`tethernet mission`) flies it in about 2.5 min. `--set solver.duration_s=20` for the
+# capture alone.
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
 # Every key, its unit and allowed range: README "Config reference".
 tethernet_capture:
@@ -46,7 +49,7 @@ tethernet_capture:
       dt_s: 0.0
       cfl_fraction: 0.9
       damping_ratio: 0.03
-      duration_s: 20.0
+      duration_s: 180.0
       record_interval_s: 0.01
     contact:
       self_enabled: true
@@ -129,7 +132,7 @@ tethernet_capture:
       seed: 0
       ensemble: 1
     node:
-      real_time_factor: 1.0
+      real_time_factor: 1.25
       step_rate_hz: 100.0
       markers_rate_hz: 30.0
       blocks_rate_hz: 100.0

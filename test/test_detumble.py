@@ -96,3 +96,20 @@ def test_without_closing_the_controller_refuses_to_start_and_says_why():
 def test_a_tension_swing_past_the_winch_range_is_refused():
     with pytest.raises(ConfigError, match=r'detumble.mean_tension_n -/\+ detumble'):
         load_config(MISSION, ['detumble.tension_swing_n=20'])
+
+
+def test_campaigns_summarise_the_towed_phase():
+    from tethernet_ros.rehearsal.campaign import summarise
+
+    def row(i, residual, detumbled, closest):
+        return {'index': i, 'overrides': {}, 'blocks': {}, 'stowed_seed': i,
+                'indices': dict.fromkeys(('max_long_side_m', 'max_short_side_m',
+                                          'max_area_m2', 'deployment_distance_m'), 1.0),
+                'outcome': {'result': 'secured', 'residual_rate_deg_s': residual,
+                            'detumbled_s': detumbled, 'closest_approach_m': closest,
+                            'closest_approach_unsafe': closest < 20.0}}
+    report = summarise([row(0, 1.0, 120.0, 40.0), row(1, 3.0, None, 15.0)])
+    d = report['detumble']
+    assert d['residual_rate_deg_s']['mean'] == 2.0 and d['residual_rate_deg_s']['max'] == 3.0
+    assert d['detumbled_s']['count'] == 1 and d['detumbled_runs'] == 1
+    assert d['closest_approach_m']['min'] == 15.0 and d['unsafe_approach_runs'] == 1

@@ -121,8 +121,15 @@ def test_the_result_does_not_change_with_the_run_length(mission_10s, mission_60s
     assert mission_60s['closed_s'] == run10.outcome()['closed_s']
 
 
-@pytest.mark.xfail(strict=True, reason='issue 11, open: the spin at 60 s is 12.0 deg/s (seeds 1-3: '
-                   '8.9, 10.8, 11.0), the towing and the winch turn it into a libration but do not '
-                   'take it out; the README, the default mission')
-def test_the_spin_is_taken_out_within_60_s(mission_60s):
-    assert mission_60s['spin_after_deg_s'] <= 0.5 * mission_60s['spin_before_deg_s']
+def test_the_detumble_controller_halves_the_spin_within_60_s(mission_60s):
+    """The built-in controller (detumble.enabled in the default mission): the largest rate
+    over 50-60 s (residual_rate_deg_s: a libration's rate passes through zero, so one
+    instant says little) is at most half the initial one, the tension never passes the
+    winch's limit and the chaser keeps its safe distance (docs/gnc.md; bench/detumble.py
+    gives the 180 s, eight-seed figures)."""
+    cfg = load_config(MISSION)
+    assert mission_60s['detumble_start_s'] is not None
+    assert mission_60s['residual_rate_deg_s'] <= 0.5 * mission_60s['spin_before_deg_s']
+    assert mission_60s['tether_peak_tension_n'] <= cfg.tether.tension_limit_n
+    assert not mission_60s['closest_approach_unsafe']
+    assert mission_60s['closest_approach_m'] >= cfg.chaser.safe_distance_m

@@ -101,7 +101,7 @@ class SolverConfig:
     cfl_fraction: float = spec(0.9, 0.01, 1.0, 'fraction of the stable step used when dt_s is 0')
     damping_ratio: float = spec(0.03, 0.0, 1.0, 'axial dashpot of each tether segment while '
                                 'taut, as a fraction of critical damping of its own mode')
-    duration_s: float = spec(20.0, 0.01, 600.0, 'simulated time of a run')
+    duration_s: float = spec(180.0, 0.01, 600.0, 'simulated time of a run')
     record_interval_s: float = spec(0.01, 1e-4, 1.0, 'sampling interval of the time series')
 
 
@@ -263,7 +263,7 @@ class EnvironmentConfig:
 class NodeConfig:
     """The capture node's timing and publishing (applied at once; the CLI ignores them)."""
 
-    real_time_factor: float = spec(1.0, 0.0, 100.0, 'simulated seconds per wall second; '
+    real_time_factor: float = spec(1.25, 0.0, 100.0, 'simulated seconds per wall second; '
                                    '0 = as fast as possible')
     step_rate_hz: float = spec(100.0, 1.0, 1000.0, 'timer rate of the stepping loop')
     markers_rate_hz: float = spec(30.0, 0.1, 200.0, 'rate of ~/net_markers')

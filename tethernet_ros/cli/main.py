@@ -158,6 +158,15 @@ def _print_table(summary: dict) -> None:
               f"wing strike {outcome['wing_strike']}, spin {outcome['spin_before_deg_s']:.2f} -> "
               f"{outcome['spin_after_deg_s']:.2f} deg/s, peak contact force "
               f"{outcome['peak_contact_force_n']:.0f} N")
+        if 'closest_approach_m' in outcome:
+            print(f"{'towed phase':24s} largest rate over the last 10 s "
+                  f"{outcome['residual_rate_deg_s']:.2f} deg/s, "
+                  + (f"detumbled at {outcome['detumbled_s']:.1f} s"
+                     if outcome['detumbled_s'] is not None else 'not detumbled')
+                  + f", closest approach "
+                  f"{outcome['closest_approach_m']:.1f} m"
+                  + (' (below chaser.safe_distance_m)' if outcome['closest_approach_unsafe']
+                     else ''))
     mean = lambda v: v['mean'] if isinstance(v, dict) else v  # noqa: E731
     dt_ms, stable_ms = mean(summary['dt_s']) * 1e3, mean(summary['stable_dt_s']) * 1e3
     print(f"dt {dt_ms:.4g} ms (stable {stable_ms:.4g} ms), {mean(summary['elements']):.0f} "
@@ -375,7 +384,8 @@ def _mission_text(report: dict) -> str:
     out = report.get('outcome') or {}
     for key in ('first_contact_s', 'wrap_time_s', 'closing_start_s', 'closed_s', 'released_s',
                 'wing_strike', 'capture_quality', 'spin_before_deg_s', 'spin_after_deg_s',
-                'closing_peak_tension_n', 'tether_peak_tension_n', 'peak_contact_force_n'):
+                'closing_peak_tension_n', 'tether_peak_tension_n', 'peak_contact_force_n',
+                'residual_rate_deg_s', 'detumbled_s', 'closest_approach_m'):
         if key in out and out[key] is not None:
             lines.append(f'  {key:24s} {_fmt(out[key])}')
     lines.append('indices:')

@@ -48,6 +48,8 @@ from tethernet_ros.physics.model import N_BLOCKS
 
 POINTING = 'pointing_deg'  # launcher pointing error: yaw and pitch, each drawn alike
 POINTING_LIMIT_DEG = 45.0  # |yaw|, |pitch| at most this (a normal draw is clipped to it)
+# the outcome keys of the towed phase a campaign summarises (statistics over the runs)
+DETUMBLE_KEYS = ('residual_rate_deg_s', 'detumbled_s', 'closest_approach_m')
 PER_BLOCK_KEYS = ('launch.block_mass_kg', 'launch.speed_mps')
 SECTION = 'tethernet_campaign'
 SECTION_KEYS = ('runs', 'seed', 'dispersions')
@@ -386,6 +388,11 @@ def summarise(rows: list[dict]) -> dict:
                'blocks': r['blocks'], 'stowed_seed': r['stowed_seed']}
               for r, res in zip(rows, results) if res != SECURED]
     lo, hi = wilson(secured, n)
+    outcomes = [r['outcome'] or {} for r in rows]
+    detumble = {k: _stats([o.get(k) for o in outcomes]) for k in DETUMBLE_KEYS}
+    detumble['detumbled_runs'] = sum(o.get('detumbled_s') is not None for o in outcomes)
+    detumble['unsafe_approach_runs'] = sum(bool(o.get('closest_approach_unsafe'))
+                                           for o in outcomes)
     return {'runs': n, 'secured': secured, 'capture_probability': secured / n if n else 0.0,
             'capture_probability_95ci': [lo, hi], 'outcomes': breakdown, 'indices': indices,
-            'failed_runs': failed}
+            'detumble': detumble, 'failed_runs': failed}

@@ -77,6 +77,17 @@ def write_report(directory: Path) -> list[Path]:
             if s:
                 parts.append(f"| {key} | {s['mean']:.3f} | {s['sd']:.3f} | {s['min']:.3f} | "
                              f"{s['max']:.3f} |")
+        detumble = report.get('detumble') or {}
+        stats = {k: detumble.get(k) for k in ('residual_rate_deg_s', 'detumbled_s',
+                                                'closest_approach_m')}
+        if any(stats.values()):
+            parts += ['', '| towed phase | mean | sd | min | max | runs |',
+                      '|---|---|---|---|---|---|']
+            parts += [f"| {k} | {v['mean']:.3f} | {v['sd']:.3f} | {v['min']:.3f} | "
+                      f"{v['max']:.3f} | {v['count']} |" for k, v in stats.items() if v]
+            parts += ['', f"Detumbled: {detumble.get('detumbled_runs', 0)} of "
+                      f"{report['runs']} runs; chaser closer than its safe distance: "
+                      f"{detumble.get('unsafe_approach_runs', 0)}."]
         parts += ['', f'![campaign]({fig.name})', '', f"Runs not secured: "
                   f"{len(report['failed_runs'])} (parameters in campaign.json, `failed_runs`)."]
     if sweep_rows is not None:
