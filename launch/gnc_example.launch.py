@@ -1,7 +1,6 @@
 """Native Jazzy: `ros2 launch tethernet_ros gnc_example.launch.py [params_file:=...]`.
 
-capture_node with the built-in detumble controller off (and the winch at 3 m/s, fast enough
-to swing the tension within a libration), beside the example GNC node
+capture_node with the built-in detumble controller off, beside the example GNC node
 `tethernet_gnc_example`, both in real time; call `/tethernet_capture/launch` to start
 (docs/gnc.md, "The example GNC node"). Replace the second Node with your own controller.
 (Not runnable from the PyPI wheels: they ship no launch.)
@@ -24,7 +23,7 @@ def generate_launch_description():
                                   [share, 'config', 'default.yaml']),
                               description='ROS 2 params file of the capture node'),
         Node(package='tethernet_ros', executable='capture_node', name='tethernet_capture',
-             parameters=[params, {'detumble.enabled': False, 'tether.winch_speed_mps': 3.0,
-                                  'solver.duration_s': 60.0}], output='screen'),
+             parameters=[params, {'detumble.enabled': False, 'solver.duration_s': 60.0}],
+             output='screen'),
         Node(package='tethernet_ros', executable='tethernet_gnc_example', output='screen'),
     ])
