@@ -43,8 +43,74 @@ def test_default_mission_captures(mission):
     assert not out['wing_strike'] and not out['missed']
     assert 1.0 < out['first_contact_s'] < out['wrap_time_s'] < 4.0
     assert out['spin_before_deg_s'] == pytest.approx(15.0)
-    assert 0 < out['spin_after_deg_s'] < 15.0  # the net despins the target
     assert out['peak_contact_force_n'] > 0
+
+
+def _spin_deg_s(angular_momentum, quaternion, inertia):
+    """|omega| (deg/s) of a rigid body with principal `inertia` (body frame), attitude
+    `quaternion` (w, x, y, z) and world angular momentum about its centre: by hand, not
+    through the outcome's code."""
+    w, x, y, z = quaternion / np.linalg.norm(quaternion)
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.degrees(np.linalg.norm(rot @ ((rot.T @ angular_momentum) / inertia)))
+
+
+def test_the_net_despins_the_target_by_the_angular_momentum_it_takes(mission):
+    """Net and target are a closed system here (no closing line, tether or gravity), so the
+    target's spin angular momentum at the end is the initial total less what the net and the
+    target's drift carry: the reported spin after must be that body's spin, to within what
+    the recorded total drifts (|d omega| <= |d L| / I_min), and below the 15 deg/s it
+    started with by more than that, since only the net can have taken its angular momentum."""
+    from tethernet_ros.physics.target import T_IX, T_IY, T_IZ, T_MASS, build_target
+    m, out = mission.model, mission.outcome
+    params = build_target(mission.config).params
+    inertia, mass_t = np.array([params[T_IX], params[T_IY], params[T_IZ]]), params[T_MASS]
+
+    def orbital(k):  # of the net's nodes and the target's centre, about the origin
+        x, v, t = mission.positions[k], mission.velocities[k], mission.target_states[k]
+        return (np.sum(np.cross(x, m.mass[:, None] * v), axis=0)
+                + np.cross(t[0:3], mass_t * t[3:6]))
+
+    first, last = mission.target_states[0], mission.target_states[-1]
+    total = orbital(0) + first[10:13]
+    drift = np.linalg.norm(orbital(-1) + last[10:13] - total)
+    # the recorded frames (velocities half a step behind the positions) conserve the total
+    # to 1.2e-5 of it over these 4 s (measured: 3.2e-3 of 262 kg m^2/s); 1e-4 is the bound
+    assert drift <= 1e-4 * np.linalg.norm(total)
+    tolerance = np.degrees(drift / inertia.min())
+    assert _spin_deg_s(first[10:13], first[6:10], inertia) == pytest.approx(15.0)
+    expected = _spin_deg_s(total - orbital(-1), last[6:10], inertia)
+    assert out['spin_after_deg_s'] == pytest.approx(expected, abs=tolerance)
+    assert out['spin_after_deg_s'] < out['spin_before_deg_s'] - tolerance
+
+
+def test_a_body_moved_out_of_the_wrapped_net_is_released():
+    """Constructed: the wrap-only mission until the net wraps, then the body is moved 50 m
+    up along z, out of the net's reach (its sides are 16 m by 7.5 m): no contact after
+    that, so the run is `released` at the first record instant capture.release_s after the
+    net last touched the body, and stays so."""
+    from tethernet_ros.capture.run import RELEASED, CaptureRun
+    from tethernet_ros.physics.target import E_LAST_BODY, target_state
+    cfg = load_config(MISSION, WRAP_ONLY)
+    run = CaptureRun(cfg)
+    run.launch()
+    while run.wrap_time_s is None:
+        assert not run.finished, 'the constructed case needs the net to wrap'
+        run.advance(run.stride)
+    moved_s = run.time_s
+    target_state(run.solver.tstate).position[2] += 50.0
+    while not run.finished:
+        run.advance(run.stride)
+        assert run.released_s is None or run.state == RELEASED
+    out, interval = run.outcome(), run.stride * run.solver.dt_s
+    last_contact = run.solver.events[E_LAST_BODY]
+    assert 0 < last_contact <= moved_s + 1e-9  # (times summed two ways: round-off)
+    assert out['result'] == 'released' and run.state == RELEASED and out['wrapped']
+    gap = out['released_s'] - last_contact  # whole record intervals after the last contact
+    assert cfg.capture.release_s <= gap < cfg.capture.release_s + interval + 1e-9
+    assert moved_s < out['released_s'] <= moved_s + cfg.capture.release_s + interval + 1e-9
 
 
 def test_wrap_criterion_holds_in_the_geometry(mission):

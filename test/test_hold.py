@@ -75,18 +75,19 @@ def test_close_command_refusals_and_start():
         off.close()
 
 
-def test_without_closing_the_result_is_what_happens():
-    """The paper's design, no closing line and no tether: the net wraps but nothing closes it,
-    so the run is never `secured`; its result is what its own events say (a wing strike,
-    the body lost, or still wrapped at the end: `captured`)."""
+def test_without_closing_the_wrapped_net_holds_a_captured_body():
+    """The paper's design, no closing line and no tether, 6 s. The constructed case: the
+    launch is centred on the body (target offsets 0; test/wing_then_wrap.yaml shows a 1 m
+    offset along z is what brings the net's edge onto a wing), the net wraps at about 2 s,
+    and then nothing pulls it off the body (no tether, no towing: net and body drift
+    together). So the result is stated here, not read from the outcome: `captured`, never
+    `secured` (nothing closed), not `released`, not `wing strike`."""
     cfg = load_config(MISSION, ['closing.enabled=false', 'tether.enabled=false',
                                 'solver.duration_s=6'])
     outcome = simulate(cfg).outcome
-    assert outcome['wrapped'] and not outcome['secured']
-    assert 'closed_s' not in outcome
-    expected = ('wing strike' if outcome['wing_strike'] else
-                'released' if outcome['released_s'] is not None else 'captured')
-    assert outcome['result'] == expected
+    assert outcome['result'] == 'captured'
+    assert outcome['wrapped'] and not outcome['secured'] and not outcome['wing_strike']
+    assert outcome['released_s'] is None and 'closed_s' not in outcome
 
 
 def test_momentum_of_chaser_net_and_target_is_conserved_without_thrust():
