@@ -196,6 +196,66 @@ def test_a_folded_segment_resists_the_same_at_every_subdivision(n):
     assert not folded.any()
 
 
+def _zigzag(lengths, angle_rad):
+    """Nodes of a segment folded in the x-y plane: element k of length lengths[k] at
+    +-angle_rad to x, alternately, so an even number of them ends back on the x axis."""
+    x = np.zeros((len(lengths) + 1, 3))
+    for k, length in enumerate(lengths):
+        sign = 1.0 if k % 2 == 0 else -1.0
+        x[k + 1] = x[k] + length * np.array([math.cos(angle_rad), sign * math.sin(angle_rad), 0])
+    return x
+
+
+def test_a_folded_segment_is_pulled_out_by_its_length_along_the_elements_not_its_chord():
+    """docs/model.md 2.2: a segment stays folded until the sum of its elements' lengths first
+    exceeds its rest length. A zig-zag of 4 elements (rest 0.2 m each, 0.8 m in all) at 30 deg
+    has a chord of cos 30 deg = 0.87 of that sum, so the two rules part: at a sum of 0.85 m
+    the chord is 0.74 m. Expected tensions in closed form, the ends flying apart at `rate`
+    along x (the chord's direction), the interior nodes at rest:
+    - folded (sum 0.76 m): every element slack, each carries min(F_u, m_red rate / dt_1);
+    - folded, two elements taut (sum 0.79 m): their own elastic tension, k (l - l0), plus
+      c (rate / 2) cos 30 deg for the one whose end moves; the slack ones the resistance;
+    - pulled out (sum 0.85 m, chord 0.74 m < 0.8 m): unfolded for good, the taut elements
+      k (l - l0) (+ c (rate / 2) cos 30 deg for the one whose end moves), the slack ones 0;
+    - then refolded (sum 0.76 m again): still unfolded, slack, all 0."""
+    n, rest, angle = 4, 0.2, math.radians(30.0)
+    f_u, rate, m_red, dt_1, k, c = 0.25, 1.0, 2e-4, 1e-3, 400.0, 0.5
+    resistance = min(f_u, m_red * rate / dt_1)  # 0.2 N: the rate-limited branch
+    stretch_rate = rate / 2 * math.cos(angle)   # element 0: node 0 moves, node 1 does not
+    mass = np.full(n + 1, 1e-4)
+    net = Net(mass=mass, inv_mass=1 / mass, elem_i=np.arange(n), elem_j=np.arange(1, n + 1),
+              rest_length=np.full(n, rest), stiffness=np.full(n, k), damping=np.full(n, c),
+              segment_reduced_mass=np.full(n, m_red), elem_radius=np.zeros(n),
+              node_radius=np.zeros(n + 1), gravity=np.zeros(3), unfold_force_n=f_u,
+              unfold_dt_s=dt_1, segment_elements=n)
+    v = np.zeros((n + 1, 3))
+    v[0, 0], v[n, 0] = -rate / 2, rate / 2
+    folded, tension = np.ones(n, np.bool_), np.zeros(n)
+
+    def tensions(lengths):
+        x = _zigzag(lengths, angle)
+        assert x[n, 1] == pytest.approx(0.0, abs=1e-15)  # the chord lies along x
+        state = NetState(x=x, v=v, force=np.zeros_like(x), tension=tension, folded=folded)
+        kernels.truss_forces(net, state)
+        return tension.copy(), np.linalg.norm(x[n] - x[0])
+
+    got, chord = tensions([0.19] * 4)
+    assert folded.all() and chord < 0.76
+    np.testing.assert_allclose(got, resistance, rtol=1e-12)
+    got, _ = tensions([0.205, 0.205, 0.19, 0.19])
+    assert folded.all()
+    np.testing.assert_allclose(got, [k * 0.005 + c * stretch_rate, k * 0.005, resistance,
+                                     resistance], rtol=1e-9)
+    got, chord = tensions([0.25, 0.25, 0.175, 0.175])
+    assert chord == pytest.approx(0.85 * math.cos(angle)) and chord < n * rest
+    assert not folded.any()  # pulled out by the length along it, though its chord is short
+    np.testing.assert_allclose(got, [k * 0.05 + c * stretch_rate, k * 0.05, 0.0, 0.0],
+                               rtol=1e-12, atol=1e-15)
+    got, _ = tensions([0.19] * 4)
+    assert not folded.any()  # unfolded for good
+    np.testing.assert_array_equal(got, 0.0)
+
+
 @pytest.mark.parametrize('n', [2, 4])
 def test_a_segment_keeps_its_damping_at_every_subdivision(paper_config_path, n):
     """Its n dashpots are in series, each n times the one element's of subdivisions 1
