@@ -58,6 +58,8 @@ FILES = {  # name in the inputs directory -> text (str) or bytes
                                    'uniform, sd: 1, min: 20, max: 35}\n'),
     'c_pointing.yaml': _campaign('  dispersions:\n    pointing_deg: {distribution: normal, '
                                  'sd: 1, min: -80}\n'),
+    'c_block_speed.yaml': _campaign('  runs: 40\n  dispersions:\n    launch.speed_mps: '
+                                    '{distribution: normal, sd: 300, per_block: true}\n'),
     'c_draw.yaml': _campaign('  runs: 3\n  dispersions:\n    net.mesh_m: {distribution: '
                              'normal, sd: 0.1}\n'),
     'adir/.keep': '',
@@ -264,6 +266,9 @@ CASES = [  # (id, command, expected fragment of the one-line message[, extra env
      'pointing_deg.min = -80: allowed [-45, 45]'),
     ('campaign-invalid-draw', CLI + ['campaign', '--config', P + 'c_draw.yaml'],
      'run 0 (seed 0) draws an invalid config: net.length_m = 16: must be a whole multiple'),
+    ('campaign-block-speed-zero', CLI + ['campaign', '--config', P + 'c_block_speed.yaml'],
+     'run 0 (seed 0) draws an invalid config: block 2: launch.speed_mps = 0: the blocks '
+     'would never leave the cabin; allowed (0, 500]'),
     # campaign: options and output
     ('campaign-runs-zero', CLI + ['campaign', '--config', P + 'c_draw.yaml', '--runs', '0'],
      "argument --runs: '0': must be an integer in [1, 1000000]"),
@@ -416,11 +421,38 @@ def test_a_wide_dispersion_draws_only_values_its_key_allows(tmp_path):
     path = tmp_path / 'wide.yaml'
     path.write_text(_campaign('  dispersions:\n'
                               '    target.spin_axis_x: {distribution: normal, sd: 5}\n'
-                              '    launch.speed_mps: {distribution: normal, sd: 300, '
-                              'per_block: true}\n'))
+                              '    launch.speed_mps: {distribution: normal, sd: 5, min: 10, '
+                              'max: 50, per_block: true}\n'))
     spec = parse_spec(path, runs=40, seed=1)
     draws = [draw(spec, i) for i in range(spec.runs)]
     axis = [d['overrides']['target.spin_axis_x'] for d in draws]
     speeds = [v for d in draws for v in d['blocks']['launch.speed_mps']]
     assert min(axis) == -1.0 and max(axis) == 1.0
-    assert min(speeds) == 0.0 and max(speeds) == 500.0
+    assert 10.0 <= min(speeds) < 30.0 < max(speeds) <= 50.0
+
+
+def test_a_blocks_draw_passes_the_checks_of_a_single_run(tmp_path):
+    """Per-block draws are clipped to the key's range [0, 500], but a single run refuses a
+    speed of 0: so does the campaign, naming the run, the block and the field, before any
+    run starts. The run and block named are the first to draw 0, found by drawing the same
+    numbers here (run k's generator is seeded with (campaign seed, k))."""
+    import re
+
+    import numpy as np
+
+    from tethernet_ros.config import ConfigError
+    from tethernet_ros.rehearsal.campaign import parse_spec
+    path = tmp_path / 'wide.yaml'
+    path.write_text(_campaign('  dispersions:\n    launch.speed_mps: {distribution: normal, '
+                              'sd: 300, per_block: true}\n'))
+    with pytest.raises(ConfigError) as refused:
+        parse_spec(path, runs=40, seed=1)
+    found = re.search(r'run (\d+) \(seed 1\) draws an invalid config: block (\d+): '
+                      r'launch\.speed_mps = 0: the blocks would never leave the cabin',
+                      str(refused.value))
+    assert found, refused.value
+    for run in range(40):
+        speeds = np.clip(np.random.default_rng([1, run]).normal(30.0, 300.0, 10), 0.0, 500.0)
+        if np.any(speeds == 0.0):
+            break
+    assert (int(found[1]), int(found[2])) == (run, int(np.argmax(speeds == 0.0)) + 1)

@@ -15,8 +15,9 @@ mission) plus a `tethernet_campaign:` section::
 Every run draws its values from its own generator, seeded by (campaign seed, run index), so a
 campaign gives the same results whatever the number of workers or the order they finish in,
 and any run can be re-simulated alone (`run_one`). A normal draw is clipped to its `min` and
-`max` and always to the key's allowed range (pointing: +-45 deg); every run's drawn config is
-validated before the first run starts.
+`max` and always to the key's allowed range (pointing: +-45 deg); every run's drawn config,
+and each block's drawn mass and speed in it, must pass the checks of a single run before the
+first run starts.
 """
 from __future__ import annotations
 
@@ -197,17 +198,26 @@ def _dispersion(key: str, raw, cfg: Config) -> Dispersion:
 
 
 def _check_runs(spec: CampaignSpec, where: str) -> None:
-    """Every run's drawn config must be valid (a wide pointing error can push the target
-    offset out of range): found here, before any run or file."""
+    """Every run's drawn config must pass the checks of a single run (a wide pointing error
+    can push the target offset out of range), and so must each block's own drawn mass and
+    speed (a speed clipped to 0 never leaves the cabin): found here, before any run or file.
+    A single run's rules on a block's mass and speed are ranges, so a run's smallest and
+    largest draw of each are the ones to check."""
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', ConfigWarning)  # the nominal config has warned
         for index in range(spec.runs):
-            overrides = draw(spec, index)['overrides']
+            params = draw(spec, index)
+            block = None
             try:
-                spec.config.replace(**overrides)
+                cfg = spec.config.replace(**params['overrides'])
+                for key, values in params['blocks'].items():
+                    for block in sorted({int(np.argmin(values)) + 1, int(np.argmax(values)) + 1}):
+                        cfg.replace(**{key: values[block - 1]})
+                    block = None
             except ConfigError as exc:
+                which = '' if block is None else f'block {block}: '
                 raise ConfigError(f'{where}: run {index} (seed {spec.seed}) draws an invalid '
-                                  f'config: {exc}; narrow {SECTION}.dispersions') from None
+                                  f'config: {which}{exc}; narrow {SECTION}.dispersions') from None
 
 
 def draw(spec: CampaignSpec, index: int) -> dict:
