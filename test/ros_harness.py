@@ -123,3 +123,20 @@ class Client:
         self._thread.join(timeout=10.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def diagnostic_values(diag) -> dict:
+    """The key-values of the node's one DiagnosticStatus."""
+    return {kv.key: kv.value for kv in diag.status[0].values}
+
+
+def transitions(diag) -> list[tuple[float, str]]:
+    """(simulated time, state) of every state the run has been in since its last reset, as
+    a /diagnostics message lists them (ros/node.py: `transitions`)."""
+    history = diagnostic_values(diag)['transitions']
+    return [(float(at), state) for at, state in (entry.split(' ', 1)
+                                                 for entry in history.split('; '))]
+
+
+def states_seen(diag) -> list[str]:
+    return [state for _, state in transitions(diag)]

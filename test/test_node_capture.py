@@ -8,9 +8,12 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from test_node import Session
+from ros_harness import diagnostic_values, states_seen, transitions
+from test_node import MISSION, Session
 from visualization_msgs.msg import Marker, MarkerArray
 
+from tethernet_ros.capture.run import CaptureRun
+from tethernet_ros.config import load_config
 from tethernet_ros.interface import (
     CLOSE,
     DIAGNOSTICS,
@@ -26,18 +29,15 @@ from tethernet_ros.interface import (
 from tethernet_ros.live.streamer import METRICS_TOPIC, SCENE_TOPIC
 
 
-def _state(diag: DiagnosticArray) -> str:
-    return diag.status[0].message
-
-
 def _metrics(msg: JointState) -> dict:
     return dict(zip(msg.name, msg.position))
 
 
 @pytest.fixture(scope='module')
 def mission():
-    """The default mission as fast as the node can run it, for 10 s of simulated time, its
-    state in /diagnostics at 20 Hz (at factor 0 a phase of 2 s can pass in half a second)."""
+    """The default mission as fast as the node can run it, for 10 s of simulated time. At
+    factor 0 a phase of 2 s can pass between two /diagnostics messages: the tests read the
+    states the run went through from the transition history each message carries."""
     s = Session('node.real_time_factor:=0.0', 'solver.duration_s:=10.0',
                 'node.diagnostics_rate_hz:=20.0')
     yield s
@@ -52,20 +52,35 @@ def test_close_is_refused_before_launch_and_once_closing(mission):
     refused = c.call(Trigger, resolved(CLOSE))
     assert not refused.success and 'idle' in refused.message
     assert c.call(Trigger, resolved(LAUNCH)).success
-    diag.wait_for(lambda m: any(_state(d) == 'closing' for d in m), timeout=60.0)
+    diag.wait_for(lambda m: m and 'closing' in states_seen(m[-1]), timeout=60.0)
     again = c.call(Trigger, resolved(CLOSE))
     assert not again.success and 'already closing' in again.message
-    # the phases in order, to the end of the run
-    diag.wait_for(lambda m: any(_state(d) == 'towing' for d in m), timeout=90.0)
-    states = [_state(d) for d in diag.messages]
-    assert states.index('closing') < states.index('secured') < states.index('towing')
+    # every phase, in order, to the end of the run: the message sent when it finished lists
+    # them all. closing.trigger 'blocks' (8 behind the body's far face) starts closing before
+    # the wrap's 0.5 s of contact, so the run is never in state 'captured'; finished, its
+    # state is its result, 'secured'
+    final = diag.wait_for(lambda m: next((d for d in m if diagnostic_values(d)['finished']
+                                          == 'True'), None), timeout=90.0)
+    assert states_seen(final) == ['idle', 'deploying', 'contact', 'closing', 'secured',
+                                  'towing', 'secured']
+    times = [t for t, _ in transitions(final)]
+    assert times == sorted(times)
     last = metrics.wait_for(lambda m: next((x for x in m if _metrics(x)['closed'] == 1.0),
                                            None), timeout=30.0)
-    values = _metrics(last)
     assert tuple(last.name) == METRIC_NAMES
+    # the values are the run's at that instant: the same mission stepped here, without ROS
+    # (at factor 0 the node advances one record interval at a time, as this loop does)
+    run = CaptureRun(load_config(MISSION, ['solver.duration_s=10']))
+    run.launch()
+    stamp = last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec
+    while run.time_s < stamp - 0.5 * run.solver.dt_s:
+        run.advance(run.stride)
+    assert run.time_s == pytest.approx(stamp, abs=1e-9)
+    assert _metrics(last) == pytest.approx(run.metrics(), rel=1e-12, abs=1e-12)
+    values = _metrics(last)
+    # closed: the line's winches stall against the net (tension near closing.stall_tension_n)
+    # and the main tether's spool brake (tether.brake_force_n, 0.5 N) holds it
     assert values['closing_tension_n'] > 0.0 and values['tether_tension_n'] > 0.0
-    assert values['tether_paid_out_m'] > 30.0 and values['chaser_distance_m'] > 35.0
-    assert 0.0 < values['target_spin_deg_s'] < 20.0
     msg = markers.latest()
     by_ns = {(m.ns, m.id): m for m in msg.markers}
     line = by_ns[(MARKER_NS_CLOSING, 0)]
@@ -85,10 +100,15 @@ def test_close_on_command():
         assert c.call(Trigger, resolved(LAUNCH)).success
         metrics.wait_for(lambda m: m and _metrics(m[-1])['first_contact_s'] >= 0.0,
                          timeout=60.0)
-        assert not any(_state(d) == 'closing' for d in diag.messages)  # nothing triggers it
         done = c.call(Trigger, resolved(CLOSE))
-        assert done.success and done.message.startswith('closing from')
-        diag.wait_for(lambda m: any(_state(d) == 'closing' for d in m), timeout=30.0)
+        assert done.success and done.message.startswith('closing from t = ')
+        command_s = float(done.message.removeprefix('closing from t = ').removesuffix(' s'))
+        seen = diag.wait_for(lambda m: m and 'closing' in states_seen(m[-1]) and m[-1],
+                             timeout=30.0)
+        # nothing else triggers it: closing begins at the command's instant (printed to ms)
+        (closing_s,) = [t for t, state in transitions(seen) if state == 'closing']
+        assert closing_s == pytest.approx(command_s, abs=5e-4)
+        assert command_s >= _metrics(metrics.messages[-1])['first_contact_s'] > 0.0
         assert c.call(Trigger, resolved(RESET)).success
     finally:
         assert s.close() == 0, s.process.output()

@@ -42,6 +42,10 @@ from tethernet_ros.ros.pacer import FAST_TICK_S, Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
+# diagnostics: `transitions`, every state the run has been in since the last reset, with the
+# simulated time it entered it: '0.0000 idle; 0.0000 deploying; 1.5400 contact; ...'. A phase
+# shorter than the diagnostics period is still seen by a client (the next message lists it).
+TRANSITIONS = 'transitions'
 
 
 class CaptureNode(Node):
@@ -103,7 +107,13 @@ class CaptureNode(Node):
         self.pacer = Pacer()
         self._schedule = RateSchedule()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
+        self._transitions = [(run.time_s, run.state)]
         self._publish_all(force=True)
+
+    def _note_state(self) -> None:
+        """Add the run's state to the transition history if it changed."""
+        if self.run.state != self._transitions[-1][1]:
+            self._transitions.append((self.run.time_s, self.run.state))
 
     # -- run log --------------------------------------------------------------------------
     def _open_log(self) -> None:
@@ -152,6 +162,7 @@ class CaptureNode(Node):
                 response.success = False
                 response.message = f'{exc}; call {names.RESET} first'
                 return response
+            self._note_state()
             self.pacer.restart()
             self._open_log()
             response.success = True
@@ -166,6 +177,7 @@ class CaptureNode(Node):
                 response.success = False
                 response.message = f'close refused: {exc}'
                 return response
+            self._note_state()
             response.success = True
             response.message = f'closing from t = {self.run.time_s:.3f} s'
         return response
@@ -234,12 +246,14 @@ class CaptureNode(Node):
                 return
             taken = run.advance(n_steps)
             stepping = time.perf_counter() - t0
+            self._note_state()
         else:  # as fast as it can: record intervals for FAST_TICK_S, messages due between them
             taken, stepping, deadline = 0, 0.0, now + FAST_TICK_S
             while run.running and time.perf_counter() < deadline:
                 start = time.perf_counter()
                 taken += run.advance(run.stride)
                 stepping += time.perf_counter() - start
+                self._note_state()
                 self._publish_due(time.perf_counter(), clock=False)  # /clock once a tick
         self._wall['solver'] += stepping
         if run.state == DIVERGED:
@@ -313,6 +327,7 @@ class CaptureNode(Node):
                   'overruns': pacer.overruns, 'energy_j': f'{energy:.6g}',
                   'dt_s': f'{s.dt_s:.6g}', 'stable_dt_s': f'{s.stable.dt_s:.6g}',
                   'elements': s.model.n_elements,
+                  TRANSITIONS: '; '.join(f'{at:.4f} {state}' for at, state in self._transitions),
                   **{f'wall_{part}_s': f'{spent:.6f}' for part, spent in self._wall.items()}}
         if run.error:
             values['error'] = run.error
