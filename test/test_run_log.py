@@ -6,12 +6,13 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
 import pytest
 import yaml
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
@@ -229,10 +230,11 @@ def test_rosbags_opens_the_simulated_bag_and_decodes_it(cli_log):
 
 
 # -- the node's logs --------------------------------------------------------------------------
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from ros_harness import Client, NodeProcess, fresh_domain_id  # noqa: E402
+from ros_harness import Client, NodeProcess, diagnostic_values, fresh_domain_id  # noqa: E402
 
 
 def _node_run(tmp_path, *extra):
@@ -249,9 +251,24 @@ def _t(msg):
     return msg.clock.sec + 1e-9 * msg.clock.nanosec
 
 
+def _pause_after(client, clock, time_s):
+    """Pause the run once the clock passes time_s; the held time, once every message sent
+    before the pause is in (the clock repeats), and the run's state while paused."""
+    diag = client.subscribe(DiagnosticArray, names.DIAGNOSTICS)
+    clock.wait_for(lambda m: _t(m[-1]) > time_s, timeout=30.0)
+    assert client.call(SetBool, names.resolved(names.PAUSE), SetBool.Request(data=True)).success
+    held = _t(clock.wait_for(lambda m: len(m) >= 2 and _t(m[-1]) == _t(m[-2]) and m[-1],
+                             timeout=30.0))
+    paused = diag.wait_for(lambda m: next((d for d in m if diagnostic_values(d)['paused']
+                                           == 'True'), None), timeout=30.0)
+    return held, paused.status[0].message
+
+
 def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
+    """Stopped while paused, so the state and time the log reports are known: those the
+    node was paused in (a run left going reaches other phases during a slow shutdown)."""
     proc, client, clock = _node_run(tmp_path)
-    clock.wait_for(lambda m: _t(m[-1]) > 1.0, timeout=30.0)
+    held, state = _pause_after(client, clock, 1.7)  # after the first contact (1.54 s)
     client.close()
     rc = proc.stop(signal.SIGTERM)
     assert rc == 0, proc.output()
@@ -266,38 +283,57 @@ def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
     times = [t for t, _ in topics[names.CLOCK]]
     assert times == sorted(times) and times[-1] > 1.0e9
     report = json.loads(_cli('log', 'info', str(path), '--json').stdout)
-    assert report['source'] == 'capture_node' and report['result']['state'] in (
-        'deploying', 'contact')
+    assert report['source'] == 'capture_node' and report['result']['state'] == state
+    assert report['result']['sim_time_s'] == pytest.approx(held, abs=1e-9)
+    assert times[-1] == round(held * 1e9)
     # every message the node published during the run is in the file, and in the bag
     assert report['result']['published'] == {t: len(m) for t, m in topics.items()}
     assert _bag_counts(bag) == report['result']['published']
     assert json.loads(_cli('log', 'info', str(bag), '--json').stdout) == report
 
 
-def test_sigkill_loses_at_most_the_last_chunk_window_and_recover_fixes_it(tmp_path):
+def _readable(path):
+    """(topic -> log times) of the messages a non-seeking reader gets from a log cut short:
+    up to the end of the last whole chunk; running into the cut is the only error allowed."""
+    kept = defaultdict(list)
+    with open(path, 'rb') as fh:
+        try:
+            for _, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                kept[channel.topic].append(message.log_time)
+        except EndOfFile:
+            pass  # the file ends inside the chunk open at the kill (or before its footer)
+    return kept
+
+
+def test_sigkill_loses_only_the_unflushed_chunk_and_recover_fixes_it(tmp_path):
+    """The writer closes a chunk at least every log.flush_s of wall time. Paused at a known
+    time, the node goes on writing /clock at that time every tick, so within a flush window
+    the file holds every message up to the pause; killed then, the log keeps all of them."""
     proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5')
-    seen = _t(clock.wait_for(lambda m: m[-1] if _t(m[-1]) > 2.0 else None, timeout=30.0))
-    os.kill(proc.proc.pid, signal.SIGKILL)
-    proc.proc.wait(10)
-    client.close()
+    held, _ = _pause_after(client, clock, 2.0)
+    held_ns = round(held * 1e9)
     (bag,) = tmp_path.glob('tethernet_*')
     path = _mcap(bag)
+    deadline = time.monotonic() + 30.0  # a file has no event to await: read it until then
+    while held_ns not in _readable(path)[names.CLOCK]:
+        assert time.monotonic() < deadline, 'the paused clock never reached the file'
+        time.sleep(0.1)
+    os.kill(proc.proc.pid, signal.SIGKILL)
+    proc.proc.wait(10)
+    received = sorted(round(_t(m) * 1e9) for m in clock.messages)
+    client.close()
     assert [p.name for p in bag.iterdir()] == [path.name]  # no metadata.yaml: not a bag yet
     with pytest.raises(FileNotFoundError, match='metadata'):
         BagReader(bag)
     with open(path, 'rb') as fh, pytest.raises(McapError):
         make_reader(fh).get_summary()  # no footer: the seeking reader fails
-    kept = Counter()
-    last = 0
-    with open(path, 'rb') as fh:
-        try:
-            for _, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
-                kept[channel.topic] += 1
-                last = max(last, message.log_time)
-        except Exception:
-            pass  # the open chunk at the end is cut
+    readable = _readable(path)
+    kept = Counter({topic: len(times) for topic, times in readable.items()})
     assert set(kept) == NODE_TOPICS
-    assert last / 1e9 >= seen - 0.5 - 0.3  # lost: at most the flush window (+ one tick)
+    assert max(max(times) for times in readable.values()) == held_ns  # nothing after it
+    logged = Counter(readable[names.CLOCK])
+    before = Counter(t for t in received if 0 < t < held_ns)  # the ticks after the launch
+    assert before and not before - logged, 'a /clock message sent before the pause is lost'
     fixed = tmp_path / 'fixed'
     result = _cli('log', 'recover', str(bag), str(fixed))
     assert result.returncode == 0, result.stderr
