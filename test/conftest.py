@@ -49,3 +49,37 @@ def chain(start, end, n):
     import numpy as np
     pts = np.linspace(start, end, n + 1)
     return pts, [(k, k + 1) for k in range(n)]
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The matplotlib figures the plotting code saves in this process, by file name: the
+    real Figure objects (still whole after pyplot closed them), so a test reads what was
+    drawn (panels, series, axes' ranges), not the size of a PNG."""
+    from tethernet_ros.plots import figures
+    saved = {}
+    save = figures._save
+
+    def keep(fig, path, dpi):
+        saved[Path(path).name] = fig
+        return save(fig, path, dpi)
+
+    monkeypatch.setattr(figures, '_save', keep)
+    return saved
+
+
+def visible_axes(fig):
+    """The figure's panels that show something (twin axes included)."""
+    return [ax for ax in fig.axes if ax.get_visible()]
+
+
+def series(ax):
+    """(x, y) arrays of the data lines of a panel: reference lines (axhline, axvline: two
+    points in axes coordinates) left out."""
+    import numpy as np
+    out = []
+    for line in ax.get_lines():
+        x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+        if line.get_transform() == ax.transData:
+            out.append((x, y))
+    return out

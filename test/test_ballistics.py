@@ -1,8 +1,6 @@
 """Launcher interior ballistics (eq. 20) against an independent solver, recoil (eq. 22)."""
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -17,6 +15,8 @@ from tethernet_ros.rehearsal.ballistics import (
     recoil_impulse,
     summary,
 )
+
+from conftest import series, visible_axes
 
 
 def test_integrator_matches_scipy_on_the_same_equations():
@@ -82,15 +82,23 @@ def test_pressure_and_recoil_grow_with_mass_and_speed(key, values):
         assert got[0] < got[1] < got[2], (name, got)
 
 
-def test_cli_json_and_figure(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'ballistics', '--json',
-                           '--out', str(tmp_path), '--set', 'launch.block_mass_kg=0.15'],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+def test_cli_json_and_figure(tmp_path, drawn, capsys):
+    """The command's JSON and its figure: pressure (MPa) and block speed (m/s) against the
+    time in the bore (ms), their peaks the JSON's peak pressure and muzzle speed."""
+    from tethernet_ros.cli.main import main
+    assert main(['ballistics', '--json', '--out', str(tmp_path),
+                 '--set', 'launch.block_mass_kg=0.15']) == 0
+    out = json.loads(capsys.readouterr().out)
     assert {'propellant_mass_g', 'peak_pressure_mpa', 'muzzle_speed_mps', 'time_in_bore_ms',
             'recoil_impulse_per_block_ns', 'recoil_impulse_total_ns'} <= set(out)
-    assert (tmp_path / 'pressure_curve.png').stat().st_size > 10_000
+    assert (tmp_path / 'pressure_curve.png').is_file()
+    pressure_ax, speed_ax = visible_axes(drawn['pressure_curve.png'])  # one panel and its twin
+    ((t_ms, p_mpa),), ((t2_ms, v_mps),) = series(pressure_ax), series(speed_ax)
+    np.testing.assert_array_equal(t_ms, t2_ms)
+    assert t_ms[0] == 0.0 and t_ms[-1] == pytest.approx(out['time_in_bore_ms'], rel=1e-3)
+    assert p_mpa.max() == pytest.approx(out['peak_pressure_mpa'], rel=1e-3)
+    assert v_mps[0] == 0.0 and v_mps[-1] == pytest.approx(out['muzzle_speed_mps'], rel=1e-3)
+    assert pressure_ax.get_ylim()[1] >= p_mpa.max() and speed_ax.get_ylim()[1] >= v_mps.max()
 
 
 def test_too_little_propellant_is_a_clear_error():

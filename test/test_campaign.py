@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from tethernet_ros.capture.simulation import ensemble_seeds, simulate
@@ -19,26 +20,39 @@ from tethernet_ros.rehearsal.campaign import (
 )
 from tethernet_ros.rehearsal.sweep import parse_vary, run_sweep
 
-from conftest import CONFIG_DIR
+from conftest import CONFIG_DIR, series, visible_axes
 
 CAMPAIGN = CONFIG_DIR / 'campaign.yaml'
 SHORT = ['solver.duration_s=3']  # the machinery, not the outcome: 3 s runs
 
 
-def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path):
+def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path, drawn):
     cfg = load_config(paper_config_path)
     rows = run_sweep(cfg, parse_vary(['launch.speed_mps=25,35']), ensemble=2, seed=3,
                      out=tmp_path)
     assert [r['launch.speed_mps'] for r in rows] == [25.0, 35.0]
+    first_seed = []  # the curves drawn: each point's first seed
     for row in rows:
         point = cfg.replace(**{'launch.speed_mps': row['launch.speed_mps']})
-        areas = [simulate(point, seed=s).summary()['max_area_m2'] for s in ensemble_seeds(3, 2)]
+        runs = [simulate(point, seed=s) for s in ensemble_seeds(3, 2)]
+        areas = [r.summary()['max_area_m2'] for r in runs]
         assert row['max_area_m2'] == pytest.approx(sum(areas) / 2, rel=1e-12)
+        first_seed.append(runs[0])
     assert rows[0]['peak_pressure_mpa'] < rows[1]['peak_pressure_mpa']
     table = (tmp_path / 'sweep.md').read_text().splitlines()
     assert len(table) == 2 + len(rows)
     assert (tmp_path / 'sweep.csv').read_text().count('\n') == 1 + len(rows)
-    assert (tmp_path / 'sweep_curves.png').stat().st_size > 10_000
+    # Figs. 17/19: area and launch distance against time, one curve per sweep point
+    area_ax, distance_ax = visible_axes(drawn['sweep_curves.png'])
+    for ax, key in ((area_ax, 'area_m2'), (distance_ax, 'launch_distance_m')):
+        curves = series(ax)
+        assert len(curves) == len(rows)
+        for (t, y), run in zip(curves, first_seed, strict=True):
+            np.testing.assert_array_equal(t, run.time_s)
+            np.testing.assert_array_equal(y, run.series[key])
+        assert ax.get_xlim()[0] <= 0.0 and ax.get_xlim()[1] >= first_seed[0].time_s[-1]
+    assert [t.get_text() for t in area_ax.get_legend().get_texts()] == [
+        'launch.speed_mps=25.0', 'launch.speed_mps=35.0']
 
 
 def test_runs_are_drawn_from_their_own_seed():
@@ -122,17 +136,22 @@ def test_bad_dispersion_spec_is_a_clear_error(tmp_path, body, fragment):
     assert proc.returncode == 2 and fragment in proc.stderr and 'Traceback' not in proc.stderr
 
 
-def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path):
+def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path, drawn, capsys):
+    from tethernet_ros.cli.main import main
     run_campaign(parse_spec(CAMPAIGN, runs=3, seed=2, overrides=SHORT), tmp_path, workers=1)
-    run_sweep(load_config(paper_config_path), parse_vary(['launch.block_mass_kg=0.15,0.19']),
-              ensemble=1, seed=0, out=tmp_path)
-    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'report', str(tmp_path)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
+    rows = run_sweep(load_config(paper_config_path),
+                     parse_vary(['launch.block_mass_kg=0.15,0.19']), ensemble=1, seed=0,
+                     out=tmp_path)
+    assert main(['report', str(tmp_path)]) == 0, capsys.readouterr().err
     md = (tmp_path / 'report.md').read_text()
     assert 'capture probability' in md and 'Parameter sweep' in md and 'trade_off.png' in md
     assert '<table' in (tmp_path / 'report.html').read_text()
-    assert (tmp_path / 'trade_off.png').stat().st_size > 10_000
+    # the trade-off: one point per sweep row, max area against the total recoil impulse
+    (ax,) = visible_axes(drawn['trade_off.png'])
+    ((recoil, area),) = series(ax)
+    np.testing.assert_array_equal(recoil, [r['recoil_impulse_total_ns'] for r in rows])
+    np.testing.assert_array_equal(area, [r['max_area_m2'] for r in rows])
+    assert recoil[0] < recoil[1]  # heavier blocks, more recoil at the same speed
 
 
 def test_campaign_on_an_existing_cluster_via_scheduler(tmp_path):
@@ -159,7 +178,7 @@ def test_capture_probability_counts_only_secured_runs():
     assert [r['index'] for r in report['failed_runs']] == [1, 2]
 
 
-def test_sweep_over_closing_delay_and_winch_speed(tmp_path):
+def test_sweep_over_closing_delay_and_winch_speed(tmp_path, drawn):
     cfg = load_config(CONFIG_DIR / 'default.yaml',
                       ['closing.trigger=delay', 'solver.duration_s=2.5'])
     rows = run_sweep(cfg, parse_vary(['closing.delay_s=0,0.5', 'closing.reel_speed_mps=2,5'],
@@ -173,5 +192,18 @@ def test_sweep_over_closing_delay_and_winch_speed(tmp_path):
         assert lo <= r['capture_probability'] <= hi
     starts = {r['closing.delay_s']: r['closing_start_s'] for r in rows}
     assert starts[0.5] - starts[0.0] == pytest.approx(0.5, abs=0.02)
-    assert (tmp_path / 'capture_probability.png').stat().st_size > 10_000
+    # one curve per winch speed, capture probability against the delay with its Wilson
+    # interval as error bars, on [0, 1]
+    (ax,) = visible_axes(drawn['capture_probability.png'])
+    assert len(ax.containers) == 2
+    for bars, speed in zip(ax.containers, (2.0, 5.0), strict=True):
+        group = [r for r in rows if r['closing.reel_speed_mps'] == speed]
+        line, _caps, (ranges,) = bars.lines
+        np.testing.assert_array_equal(line.get_xdata(), [0.0, 0.5])
+        np.testing.assert_array_equal(line.get_ydata(), [r['capture_probability'] for r in group])
+        spans = [segment[:, 1] for segment in ranges.get_segments()]
+        np.testing.assert_allclose(spans, [r['capture_probability_95ci'] for r in group])
+    assert ax.get_ylim() == (-0.05, 1.05)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        'closing.reel_speed_mps=2', 'closing.reel_speed_mps=5']
     assert 'capture_probability' in (tmp_path / 'sweep.md').read_text()

@@ -5,7 +5,9 @@ import os
 import subprocess
 import sys
 
-from conftest import CONFIG_DIR
+import pytest
+
+from conftest import CONFIG_DIR, series, visible_axes
 
 REQUIRED = ['max_long_side_m', 'max_short_side_m', 'max_area_m2', 'time_of_max_area_s',
             'deployment_distance_m', 'shape_preserving_m', 'min_area_after_max_m2',
@@ -30,22 +32,34 @@ def test_json_single_run_has_the_contract_keys():
     assert len(out['shape_preserving_m']) == 2
 
 
-def test_json_ensemble_gives_statistics(tmp_path):
-    proc = _run('--config', str(CONFIG_DIR / 'paper_deployment.yaml'), '--json',
-                '--ensemble', '3', '--seed', '5', '--out', str(tmp_path))
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+def test_json_ensemble_gives_statistics(tmp_path, drawn, capsys):
+    from tethernet_ros.cli.main import main
+    assert main(['simulate', '--config', str(CONFIG_DIR / 'paper_deployment.yaml'), '--json',
+                 '--ensemble', '3', '--seed', '5', '--out', str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
     assert out['ensemble'] == 3 and len(out['seeds']) == 3
     for key in ('max_area_m2', 'deployment_distance_m', 'wall_s'):
         assert set(out[key]) >= {'mean', 'sd', 'min', 'max'}
         assert out[key]['min'] <= out[key]['mean'] <= out[key]['max']
     assert set(out['peak_tension_n']['main']) >= {'mean', 'sd', 'min', 'max'}
     assert set(out['fig9_tension_time_s']['side']) >= {'mean', 'sd', 'min', 'max'}
-    assert (tmp_path / 'fig15_deployment.png').stat().st_size > 10_000
+    # Fig. 15: four panels against time, one curve per run (and the paper's deployment
+    # point on the first); the area panel's curves peak at the ensemble's max areas
+    panels = visible_axes(drawn['fig15_deployment.png'])
+    assert [ax.get_ylabel() for ax in panels] == [
+        'launch distance (m)', 'long side A-B (m)', 'short side C-D (m)',
+        'deployment area (m$^2$)']
+    assert [len(series(ax)) for ax in panels] == [3 + 1, 3, 3, 3]
+    peaks = [y.max() for _, y in series(panels[3])]
+    assert min(peaks) == out['max_area_m2']['min'] and max(peaks) == out['max_area_m2']['max']
+    for ax in panels:
+        t, _ = series(ax)[0]
+        assert t[0] == 0.0 and t[-1] == pytest.approx(4.0, abs=0.01)  # 4 s, to a record step
+        assert ax.get_xlim()[0] <= 0.0 and ax.get_xlim()[1] >= 4.0
     assert json.loads((tmp_path / 'summary.json').read_text()) == out
-    series = sorted(tmp_path.glob('timeseries_seed*.csv'))
-    assert len(series) == 3
-    with series[0].open() as fh:
+    tables = sorted(tmp_path.glob('timeseries_seed*.csv'))
+    assert len(tables) == 3
+    with tables[0].open() as fh:
         rows = list(csv.DictReader(fh))
     assert float(rows[0]['time_s']) == 0.0 and len(rows) > 300
     areas = [float(r['area_m2']) for r in rows]
@@ -100,10 +114,24 @@ def test_from_log_takes_seed_and_set_on_top(tmp_path):
     assert a['seed'] == 4 and a['max_area_m2'] == b['max_area_m2']
 
 
-def test_out_with_a_target_draws_the_capture_sequence(tmp_path):
-    proc = _run('--config', str(CONFIG_DIR / 'default.yaml'), '--set', 'solver.duration_s=2.5',
-                '--out', str(tmp_path))
-    assert proc.returncode == 0, proc.stderr
-    assert 'fig1_sequence.png' in proc.stdout
-    for name in ('fig14_snapshots.png', 'fig1_sequence.png'):
-        assert (tmp_path / name).stat().st_size > 20_000
+def test_out_with_a_target_draws_the_capture_sequence(tmp_path, drawn, capsys):
+    from tethernet_ros.cli.main import main
+    from tethernet_ros.config import load_config
+    from tethernet_ros.plots.figures import sequence_times
+    assert main(['simulate', '--config', str(CONFIG_DIR / 'default.yaml'),
+                 '--set', 'solver.duration_s=2.5', '--out', str(tmp_path)]) == 0
+    assert 'fig1_sequence.png' in capsys.readouterr().out
+    outcome = json.loads((tmp_path / 'summary.json').read_text())['outcome']
+    # Fig. 14: side (x-z) and launcher (y-z) views of each snapshot, net and target drawn
+    snapshots = visible_axes(drawn['fig14_snapshots.png'])
+    columns = len(snapshots) // 2
+    assert len(snapshots) == 2 * columns and columns >= 3
+    assert [ax.get_xlabel() for ax in snapshots] == (['x (m), side view'] * columns
+                                                     + ['y (m), from the launcher'] * columns)
+    for ax in snapshots:
+        assert ax.collections and ax.get_lines()  # tethers and the target's edges
+    # Fig. 1: one side view per instant of the capture, titled with its time
+    expected = sequence_times(2.5, outcome, load_config(CONFIG_DIR / 'default.yaml'))
+    sequence = visible_axes(drawn['fig1_sequence.png'])
+    assert [float(ax.get_title().split()[2]) for ax in sequence] == pytest.approx(
+        [t for t, _ in expected], abs=0.01)

@@ -92,8 +92,11 @@ def test_launch_clock_pause_resume_reset(session):
                                            None))
     speed = [(b - a) / (_stamp(later) - _stamp(start))
              for a, b in zip(start.position, later.position)]
-    assert all(20.0 < v < 31.0 for v in speed), speed
-    assert max(later.velocity) == pytest.approx(30.0, abs=10.0)
+    # launched at launch.speed_mps = 30, the blocks only lose speed to their tethers: the
+    # slowest is at 21.9 m/s after 1 s, the fastest above 25.1 m/s (measured offline, this
+    # mission); the distance's rate is at most the speed
+    assert all(21.0 < v <= 30.0 + 1e-9 for v in speed), speed
+    assert 25.0 < max(later.velocity) <= 30.0 + 1e-9
     # the clock advances monotonically, at about real time
     clock.wait_for(lambda m: _t(m[-1]) > 0.6)
     times = [_t(m) for m in clock.messages]
@@ -127,7 +130,9 @@ def test_valid_parameter_takes_effect_after_reset(session):
     assert session.trigger('reset').success
     assert session.trigger('launch').success
     moving = blocks.wait_for(lambda m: next((x for x in m if _stamp(x) > 0.0), None))
-    assert max(moving.velocity) == pytest.approx(20.0, abs=2.0)
+    # the parameter took effect: no block can outrun its 20 m/s launch, while at the 30 m/s
+    # of before the fastest keeps above 25.1 m/s (measured offline, this mission)
+    assert 0.0 < max(moving.velocity) <= 20.0 + 1e-9
     assert session.client.set_parameter('launch.speed_mps', 30.0).successful
     assert session.trigger('reset').success
 

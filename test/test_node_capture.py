@@ -8,7 +8,6 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from ros_harness import diagnostic_values, states_seen, transitions
 from test_node import MISSION, Session
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -27,6 +26,8 @@ from tethernet_ros.interface import (
     resolved,
 )
 from tethernet_ros.live.streamer import METRICS_TOPIC, SCENE_TOPIC
+
+from ros_harness import diagnostic_values, states_seen, transitions
 
 
 def _metrics(msg: JointState) -> dict:

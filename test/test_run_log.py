@@ -19,8 +19,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as BagReader
 
 from tethernet_ros import interface as names
+from tethernet_ros.capture.metrics import AREA_LIMIT_M2_FRACTION
 
-from conftest import CONFIG_DIR
+from conftest import CONFIG_DIR, series, visible_axes
 
 MISSION = CONFIG_DIR / 'default.yaml'
 NODE_TOPICS = {names.resolved(n, block=k) for n, *_ in names.TOPICS for k in range(1, 11)}
@@ -393,12 +394,29 @@ def test_replay_writes_a_recording_with_the_logged_values(cli_log, tmp_path):
 
 
 @pytest.mark.parametrize('inside', [False, True], ids=['bag directory', 'mcap file'])
-def test_plot_writes_the_figures(cli_log, tmp_path, inside):
-    bag, _ = cli_log
-    proc = _cli('plot', str(_mcap(bag) if inside else bag), '--out', str(tmp_path))
-    assert proc.returncode == 0, proc.stderr
-    for name in ('fig15_deployment.png', 'fig14_snapshots.png', 'fig1_sequence.png'):
-        assert (tmp_path / name).stat().st_size > 20_000
+def test_plot_writes_the_figures(cli_log, tmp_path, inside, drawn, capsys):
+    """The figures of a log draw what the log holds: the Fig. 15 panels are the logged
+    metrics against their log times (read here with the independent reader)."""
+    import numpy as np
+
+    from tethernet_ros.cli.main import main
+    bag, summary = cli_log
+    assert main(['plot', str(_mcap(bag) if inside else bag), '--out', str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert set(drawn) == {'fig15_deployment.png', 'fig14_snapshots.png', 'fig1_sequence.png'}
+    assert all((tmp_path / name).is_file() for name in drawn)
+    logged = _read_all(_mcap(bag))[METRICS]
+    t = np.array([stamp for stamp, _ in logged]) / 1e9
+    panels = visible_axes(drawn['fig15_deployment.png'])
+    for ax, key in zip(panels, ('launch_distance_m', 'long_side_m', 'short_side_m',
+                                'area_m2'), strict=True):
+        x, y = series(ax)[0]  # the one run's curve
+        np.testing.assert_allclose(x, t, rtol=0, atol=1e-9)  # stamps to the nanosecond
+        np.testing.assert_array_equal(y, [dict(zip(m.name, m.position))[key]
+                                          for _, m in logged])
+    assert max(series(panels[3])[0][1]) == pytest.approx(summary['max_area_m2'], rel=1e-12)
+    assert len(visible_axes(drawn['fig14_snapshots.png'])) % 2 == 0  # side and front views
+    assert visible_axes(drawn['fig1_sequence.png'])
 
 
 def test_mission_runs_end_to_end(tmp_path):
@@ -409,7 +427,9 @@ def test_mission_runs_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr + proc.stdout
     report = json.loads(proc.stdout)
     assert report['outcome']['result'] == 'captured'
-    assert report['indices']['max_area_m2'] > 80
+    # the net opens past the shape-preserving threshold, 80 % of its nominal 16 m x 8 m
+    # (measured offline for this config: 112.7 m^2 at 1.66 s)
+    assert report['indices']['max_area_m2'] > AREA_LIMIT_M2_FRACTION * 128.0
     bag, *files = map(Path, report['files'])
     assert bag.parent == tmp_path / 'logs' and bag.is_dir()
     assert set(_bag_counts(bag)) == NODE_TOPICS
