@@ -34,6 +34,9 @@ def test_default_mission_is_secured_without_touching_a_wing(mission_10s):
     assert not outcome['wing_strike'] and outcome['released_s'] is None
     assert outcome['closing_start_s'] < outcome['closed_s'] < 10.0
     assert 0.0 < outcome['closing_peak_tension_n'] and 0.0 < outcome['tether_peak_tension_n']
+    # the share of the body's 27 sample points inside the net's hull: a net draped on one face
+    # holds none, one closed round the body most; past half, the body's centre and more than
+    # its near half are inside (measured: 0.81, 22 of 27, at 10 s)
     assert outcome['capture_quality'] >= 0.5
     for state in (CLOSING, SECURED, TOWING):  # the phases come in order
         assert state in states
