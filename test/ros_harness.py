@@ -1,6 +1,7 @@
 """A real capture_node in a subprocess, and a second rclpy node in the test talking to it."""
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import signal
@@ -15,7 +16,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 
 from tethernet_ros.interface import NODE_NAMESPACE as NODE
-from tethernet_ros.rehearsal.ros_env import claim_domain_id
+from tethernet_ros.rehearsal.ros_env import claim_domain_id, release_domain_id
 
 EXE = Path(sys.executable).parent / 'capture_node'
 _domains = itertools.count()
@@ -27,17 +28,30 @@ def fresh_domain_id() -> int:
     return claim_domain_id(os.getpid() * 13 + next(_domains))
 
 
+@contextlib.contextmanager
+def claimed_domain():
+    """A fresh ROS_DOMAIN_ID for the duration of the block (a command run in it), then
+    given back: a suite holds only the domains in use (parallel suites share 232)."""
+    domain = fresh_domain_id()
+    try:
+        yield domain
+    finally:
+        release_domain_id(domain)
+
+
 class NodeProcess:
     def __init__(self, params_file: Path, *overrides: str, domain_id: int):
         args = [str(EXE), '--ros-args', '--params-file', str(params_file)]
         for o in overrides:
             args += ['-p', o]
+        self.domain_id = domain_id
         env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id),
                'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
         self.proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True)
 
     def stop(self, sig=signal.SIGINT, timeout=20.0) -> int:
+        """Stop the node (if it still runs) and give its domain back; its exit code."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
         try:
@@ -45,6 +59,7 @@ class NodeProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        release_domain_id(self.domain_id)
         return self.proc.returncode
 
     def output(self) -> str:
@@ -63,8 +78,10 @@ class Collector:
             self.messages.append(msg)
             self._cond.notify_all()
 
-    def wait_for(self, predicate, timeout=10.0):
-        """Wait until predicate(messages) is truthy; return its value (or raise)."""
+    def wait_for(self, predicate, timeout=30.0):
+        """Wait until predicate(messages) is truthy; return its value (or raise). The
+        timeout only detects a failure: it holds on a machine loaded 9x (load average 18 on
+        2 cores, measured, where 10 s did not)."""
         with self._cond:
             ok = self._cond.wait_for(lambda: predicate(self.messages), timeout)
             if not ok:
@@ -72,7 +89,7 @@ class Collector:
                                    f'({len(self.messages)} messages)')
             return predicate(self.messages)
 
-    def latest(self, timeout=10.0):
+    def latest(self, timeout=30.0):
         return self.wait_for(lambda m: m[-1] if m else None, timeout)
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from conftest import CONFIG_DIR
 from ros_harness import EXE as CAPTURE_NODE
-from ros_harness import fresh_domain_id
+from ros_harness import claimed_domain
 
 DEFAULT = (CONFIG_DIR / 'default.yaml').read_text()
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -383,11 +383,12 @@ def _run(case, root: Path) -> Outcome:
             text = text.replace(key, value)
         return text
 
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(fresh_domain_id()),
-           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', **(extra[0] if extra else {})}
     before = _snapshot(inputs)
-    proc = subprocess.run([fill(a) for a in command], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=120)
+    with claimed_domain() as domain:
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
+               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', **(extra[0] if extra else {})}
+        proc = subprocess.run([fill(a) for a in command], cwd=cwd, env=env,
+                              capture_output=True, text=True, timeout=120)
     return Outcome(proc, fill(fragment), before, _snapshot(inputs), list(cwd.iterdir()))
 
 

@@ -139,6 +139,7 @@ def test_valid_parameter_takes_effect_after_reset(session):
 
 def test_survives_200_rapid_service_calls(session):
     clock = session.client.subscribe(Clock, CLOCK)
+    assert session.trigger('reset').success  # idle, whatever the tests before left
     answers = []
     for k in range(200):  # launch, launch again (refused), pause, resume, reset, ...
         step = k % 5

@@ -26,3 +26,17 @@ def test_a_domain_another_process_holds_is_not_claimed_until_it_exits():
         holder.stdin.close()
         holder.wait(30)
     assert claim_domain_id(held - 1) == held  # released with the process
+
+
+def test_a_released_domain_can_be_claimed_by_another_process():
+    """A suite gives each node's domain back when the node stops (release_domain_id)."""
+    from tethernet_ros.rehearsal.ros_env import release_domain_id
+    mine = claim_domain_id(9000)
+    release_domain_id(mine)
+    holder = subprocess.Popen([sys.executable, '-c', HOLD, str(mine - 1)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert int(holder.stdout.readline()) == mine
+    finally:
+        holder.stdin.close()
+        holder.wait(30)

@@ -235,7 +235,13 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from ros_harness import Client, NodeProcess, diagnostic_values, fresh_domain_id  # noqa: E402
+from ros_harness import (  # noqa: E402
+    Client,
+    NodeProcess,
+    claimed_domain,
+    diagnostic_values,
+    fresh_domain_id,
+)
 
 
 def _node_run(tmp_path, *extra):
@@ -320,7 +326,7 @@ def test_sigkill_loses_only_the_unflushed_chunk_and_recover_fixes_it(tmp_path):
         assert time.monotonic() < deadline, 'the paused clock never reached the file'
         time.sleep(0.1)
     os.kill(proc.proc.pid, signal.SIGKILL)
-    proc.proc.wait(10)
+    proc.stop()  # reaps it, gives its domain back
     received = sorted(round(_t(m) * 1e9) for m in clock.messages)
     client.close()
     assert [p.name for p in bag.iterdir()] == [path.name]  # no metadata.yaml: not a bag yet
@@ -420,10 +426,11 @@ def test_plot_writes_the_figures(cli_log, tmp_path, inside, drawn, capsys):
 
 
 def test_mission_runs_end_to_end(tmp_path):
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(fresh_domain_id())}
-    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'mission', '--out',
-                           str(tmp_path), '--json', '--set', 'solver.duration_s=2.5'],
-                          capture_output=True, text=True, env=env, timeout=600)
+    with claimed_domain() as domain:
+        proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'mission', '--out',
+                               str(tmp_path), '--json', '--set', 'solver.duration_s=2.5'],
+                              capture_output=True, text=True, timeout=600,
+                              env={**os.environ, 'ROS_DOMAIN_ID': str(domain)})
     assert proc.returncode == 0, proc.stderr + proc.stdout
     report = json.loads(proc.stdout)
     assert report['outcome']['result'] == 'captured'

@@ -53,3 +53,13 @@ def claim_domain_id(start: int) -> int:
         return domain
     raise InputError(f'every ROS_DOMAIN_ID from 1 to {DOMAIN_ID_MAX} is claimed by a process on '
                      'this machine: set ROS_DOMAIN_ID, or stop some of them')
+
+
+def release_domain_id(domain: int) -> None:
+    """Give up this process's claim on `domain` (the nodes that used it have stopped), so a
+    long-lived process (a test suite) holds only the domains in use."""
+    for lock in _claimed:
+        if Path(lock.name).name == f'tethernet_ros_domain_{domain}.lock':
+            _claimed.remove(lock)
+            lock.close()
+            return
