@@ -38,7 +38,7 @@ setup(
             'ros-jazzy-common-interfaces',
             'ros-jazzy-rmw-fastrtps-cpp',
         ],
-        'test': ['pytest>=8', 'ruff>=0.8', 'rosbags>=0.11', 'websockets>=13', 'protobuf>=5'],
+        'test': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.8', 'rosbags>=0.11', 'websockets>=13', 'protobuf>=5'],
     },
     zip_safe=False,
     maintainer='tethernet_ros developers',
