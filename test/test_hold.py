@@ -34,6 +34,9 @@ def test_default_mission_is_secured_without_touching_a_wing(mission_10s):
     assert not outcome['wing_strike'] and outcome['released_s'] is None
     assert outcome['closing_start_s'] < outcome['closed_s'] < 10.0
     assert 0.0 < outcome['closing_peak_tension_n'] and 0.0 < outcome['tether_peak_tension_n']
+    # the share of the body's 27 sample points inside the net's hull: a net draped on one face
+    # holds none, one closed round the body most; past half, the body's centre and more than
+    # its near half are inside (measured: 0.81, 22 of 27, at 10 s)
     assert outcome['capture_quality'] >= 0.5
     for state in (CLOSING, SECURED, TOWING):  # the phases come in order
         assert state in states
@@ -75,18 +78,19 @@ def test_close_command_refusals_and_start():
         off.close()
 
 
-def test_without_closing_the_result_is_what_happens():
-    """The paper's design, no closing line and no tether: the net wraps but nothing closes it,
-    so the run is never `secured`; its result is what its own events say (a wing strike,
-    the body lost, or still wrapped at the end: `captured`)."""
+def test_without_closing_the_wrapped_net_holds_a_captured_body():
+    """The paper's design, no closing line and no tether, 6 s. The constructed case: the
+    launch is centred on the body (target offsets 0; test/wing_then_wrap.yaml shows a 1 m
+    offset along z is what brings the net's edge onto a wing), the net wraps at about 2 s,
+    and then nothing pulls it off the body (no tether, no towing: net and body drift
+    together). So the result is stated here, not read from the outcome: `captured`, never
+    `secured` (nothing closed), not `released`, not `wing strike`."""
     cfg = load_config(MISSION, ['closing.enabled=false', 'tether.enabled=false',
                                 'solver.duration_s=6'])
     outcome = simulate(cfg).outcome
-    assert outcome['wrapped'] and not outcome['secured']
-    assert 'closed_s' not in outcome
-    expected = ('wing strike' if outcome['wing_strike'] else
-                'released' if outcome['released_s'] is not None else 'captured')
-    assert outcome['result'] == expected
+    assert outcome['result'] == 'captured'
+    assert outcome['wrapped'] and not outcome['secured'] and not outcome['wing_strike']
+    assert outcome['released_s'] is None and 'closed_s' not in outcome
 
 
 def test_momentum_of_chaser_net_and_target_is_conserved_without_thrust():
