@@ -253,6 +253,7 @@ class CaptureNode(Node):
                 self._control()
                 taken += run.advance(run.stride)
                 self._wall['solver'] += time.perf_counter() - t0
+                self._note_state()
                 self._publish_due(time.perf_counter())
             self._end_if_over()
             response.success = run.state != DIVERGED
