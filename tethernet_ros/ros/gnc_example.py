@@ -46,8 +46,6 @@ from tethernet_ros.config import Config
 from tethernet_ros.physics.target import rotation
 
 GNC_NODE_NAME = 'tethernet_gnc_example'
-
-
 _DEFAULT = Config()
 
 
@@ -123,17 +121,16 @@ class GncExample(Node):
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        ns = names.NODE_NAMESPACE
-        self.pub_wrench = self.create_publisher(WrenchStamped, ns + names.CHASER_WRENCH[1:],
+        self.pub_wrench = self.create_publisher(WrenchStamped, names.resolved(names.CHASER_WRENCH),
                                                 reliable)
-        self.pub_winch = self.create_publisher(Float64, ns + names.WINCH_TENSION[1:], reliable)
+        self.pub_winch = self.create_publisher(Float64, names.resolved(names.WINCH_TENSION),
+                                               reliable)
         self._latest: dict[str, object] = {}
         self._last_ns = -1
         for key, kind, topic in self.TOPICS:
             self.create_subscription(kind, names.resolved(topic),
                                      lambda msg, key=key: self._on_state(key, msg), 100)
         self._step = self.create_client(Trigger, names.resolved(names.STEP))
-        self.steps = 0
         self.done = threading.Event()  # lockstep: stop_s reached or the run refused a step
         self._launched = not self.lockstep
         if self.lockstep:
@@ -188,7 +185,6 @@ class GncExample(Node):
             self._step.call_async(Trigger.Request()).add_done_callback(self._stepped)
 
     def _stepped(self, future) -> None:
-        self.steps += 1
         answer = future.result()
         if not answer.success:
             self.get_logger().info(f'stepping stops: {answer.message}')
