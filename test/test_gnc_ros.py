@@ -1,7 +1,11 @@
 """The GNC interface of capture_node over DDS: state topics, commands, lockstep, the example
 GNC node (docs/gnc.md). The real node from its console entry point; bags read back with
 mcap-ros2-support's decoder."""
+import asyncio
+import base64
+import json
 import math
+import struct
 import tempfile
 import threading
 import time
@@ -34,6 +38,7 @@ from tethernet_ros.interface import (
     WINCH_TENSION,
     resolved,
 )
+from tethernet_ros.live.streamer import TRANSFORMS_TOPIC
 
 from conftest import CONFIG_DIR
 from ros_harness import Client, GncExampleProcess, NodeProcess, fresh_domain_id
@@ -383,3 +388,55 @@ def test_the_example_gnc_node_takes_the_spin_out_faster_than_no_control():
     # it flew through the interface: its commands are in the bag, and none were refused
     assert len(results['gnc'][resolved(CHASER_WRENCH)]) > 1000
     assert resolved(CHASER_WRENCH) not in results['none']
+
+
+# -- the live view's frame transforms ------------------------------------------------------------
+
+async def _first_transforms(port: int):
+    """The advertised channel and the first message of the transforms channel."""
+    import websockets
+    async with websockets.connect(f'ws://127.0.0.1:{port}',
+                                  subprotocols=['foxglove.sdk.v1']) as ws:
+        while True:
+            frame = await ws.recv()
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                if message['op'] == 'advertise':
+                    channel = next(c for c in message['channels']
+                                   if c['topic'] == TRANSFORMS_TOPIC)
+                    await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': 0, 'channelId': channel['id']}]}))
+            elif frame[0] == 1:  # message data: subscription id, log time, payload
+                return channel, struct.unpack_from('<IQ', frame, 1)[1], frame[13:]
+
+
+def test_the_live_view_carries_the_target_and_chaser_frames():
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    from tethernet_ros.live.streamer import FoxgloveStreamer
+    target = np.array([40.0, 1.0, -2.0, 0.0, 0.0, math.sin(0.25), math.cos(0.25)])
+    chaser = np.array([-0.75, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    stop = threading.Event()
+    with FoxgloveStreamer(port=0) as live:
+        def publish():
+            while not stop.wait(0.005):  # a frame every 5 ms until the client has one
+                live.publish_transforms(1.5, [('target', target), ('chaser', chaser)])
+        threading.Thread(target=publish, daemon=True).start()
+        try:
+            channel, log_time, payload = asyncio.run(
+                asyncio.wait_for(_first_transforms(live.port), 30.0))
+        finally:
+            stop.set()
+    assert channel['schemaName'] == 'foxglove.FrameTransforms' and log_time == 1_500_000_000
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(
+            base64.b64decode(channel['schema'])).file:
+        pool.Add(f)
+    msg = message_factory.GetMessageClass(pool.FindMessageTypeByName(
+        'foxglove.FrameTransforms')).FromString(payload)
+    by_child = {t.child_frame_id: t for t in msg.transforms}
+    assert set(by_child) == {'target', 'chaser'}
+    t = by_child['target']
+    assert t.parent_frame_id == 'launcher' and t.timestamp.seconds == 1
+    assert (t.translation.x, t.translation.y, t.translation.z) == (40.0, 1.0, -2.0)
+    assert (t.rotation.z, t.rotation.w) == (math.sin(0.25), math.cos(0.25))
