@@ -2,10 +2,10 @@
 # with two solar wings, 40 m down range, spinning at 15 deg/s; self-contact and target contact
 # on; the closing line closes the net behind the body, the main tether holds it to the chaser,
 # and the chaser flies the detumble controller on the tether (docs/model.md, sections 10-12;
-# docs/gnc.md). 180 s: deployment, wrap, closing (about 5.5 s) and the detumbling (the target's
-# rate below 10 % of its initial one from about 160 s); the node at 1.25x real time, so the
-# demo (`tethernet mission`) flies it in about 2.5 min. `--set solver.duration_s=20` for the
-# capture alone.
+# docs/gnc.md). 180 s: deployment, wrap, closing (about 5.5 s) and the detumbling (at most half
+# the initial rate by 50-60 s; below 10 % by 140-175 s in half the seeds, docs/model.md section
+# 12); the node at 1.25x real time, so the demo (`tethernet mission`) flies it in about
+# 2.5 min. `--set solver.duration_s=20` for the capture alone.
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
 # Every key, its unit and allowed range: README "Config reference".
 tethernet_capture:

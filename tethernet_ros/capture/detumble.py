@@ -5,7 +5,7 @@ Once the line has closed the target hangs on the main tether: the pull T acts at
 point b (the net's centre, wrapped on the body) along u, the unit vector from the bridle to
 the chaser's spool. Its torque on the body is T r x u (r = b - c, c the body's centre), and
 its power on the body's rotation is T u . (omega x r): the tether reaches no rotation about u
-(the pull's line) nor about r (the centre-to-bridle axis). Three parts, coordinated:
+(the pull's line) nor about r (the centre-to-bridle axis). Four parts, coordinated:
 
 - Winch (dissipation; after Pikalov and Aslanov 2020, Cheng, Shan and Shi 2025): the
   setpoint swings about a mean, T_set = T_0 - dT clip(s / s_ref, -1, 1), with
@@ -55,8 +55,8 @@ class Sense:
 
 
 def line_and_swing(s: Sense) -> tuple[np.ndarray, float]:
-    """U (unit, bridle to spool) and s = u . (omega x r), the bridle's speed toward the
-    chaser from the body's rotation (m/s)."""
+    """The pull's line u (unit, bridle to spool) and the swing s = u . (omega x r), the
+    bridle's speed toward the chaser from the body's rotation (m/s)."""
     span = s.spool_m - s.bridle_m
     u = span / max(float(np.linalg.norm(span)), 1e-12)
     r = s.bridle_m - s.target_position_m
