@@ -19,6 +19,10 @@ from tethernet_ros.interface import NODE_NAMESPACE as NODE
 from tethernet_ros.rehearsal.ros_env import claim_domain_id, release_domain_id
 
 EXE = Path(sys.executable).parent / 'capture_node'
+# how long a started node may take to offer its services (its kernels loaded from numba's
+# cache first): a failure deadline, not a measurement. 30 s did not hold at a load average of
+# 20 on 2 cores with a numba compile beside it (measured in the loaded suite runs)
+NODE_START_S = 120.0
 _domains = itertools.count()
 
 

@@ -23,7 +23,7 @@ from tethernet_ros.interface import (
 )
 
 from conftest import CONFIG_DIR
-from ros_harness import NODE, Client, NodeProcess, fresh_domain_id
+from ros_harness import NODE, NODE_START_S, Client, NodeProcess, fresh_domain_id
 
 MISSION = CONFIG_DIR / 'default.yaml'
 
@@ -43,7 +43,7 @@ class Session:
         self.process = NodeProcess(MISSION, f'log.directory:={logs}', *overrides,
                                    domain_id=domain)
         self.client = Client(domain)
-        self.client.call(Trigger, resolved(RESET), timeout=30.0)  # waits for the node
+        self.client.call(Trigger, resolved(RESET), timeout=NODE_START_S)  # waits for the node
 
     def trigger(self, name):
         return self.client.call(Trigger, f'{NODE}/{name}')

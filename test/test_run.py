@@ -30,7 +30,7 @@ from tethernet_ros.errors import DivergenceError
 from tethernet_ros.logs.bag import resolve
 
 from conftest import CONFIG_DIR, ROOT
-from ros_harness import Client, NodeProcess, fresh_domain_id
+from ros_harness import NODE_START_S, Client, NodeProcess, fresh_domain_id
 
 MISSION = CONFIG_DIR / 'default.yaml'
 WING_THEN_WRAP = ROOT / 'test' / 'wing_then_wrap.yaml'
@@ -194,7 +194,7 @@ def test_the_node_agrees_over_dds(wing_case, tmp_path):
     try:
         diag = client.subscribe(DiagnosticArray, names.DIAGNOSTICS)
         metrics = client.subscribe(JointState, names.resolved(names.METRICS))
-        client.call(Trigger, names.resolved(names.RESET), timeout=30.0)  # waits for the node
+        client.call(Trigger, names.resolved(names.RESET), timeout=NODE_START_S)  # the node is up
         assert client.call(Trigger, names.resolved(names.LAUNCH)).success
         done = diag.wait_for(lambda m: next((_values(d) for d in m
                                              if _values(d)['finished'] == 'True'), None),

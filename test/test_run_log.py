@@ -236,6 +236,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from ros_harness import (  # noqa: E402
+    NODE_START_S,
     Client,
     NodeProcess,
     claimed_domain,
@@ -249,7 +250,7 @@ def _node_run(tmp_path, *extra):
     proc = NodeProcess(MISSION, f'log.directory:={tmp_path}', *extra, domain_id=domain)
     client = Client(domain)
     clock = client.subscribe(Clock, names.CLOCK)
-    client.call(Trigger, names.resolved(names.RESET), timeout=30.0)
+    client.call(Trigger, names.resolved(names.RESET), timeout=NODE_START_S)
     assert client.call(Trigger, names.resolved(names.LAUNCH)).success
     return proc, client, clock
 
