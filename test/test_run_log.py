@@ -316,8 +316,9 @@ def _readable(path):
 def test_sigkill_loses_only_the_unflushed_chunk_and_recover_fixes_it(tmp_path):
     """The writer closes a chunk at least every log.flush_s of wall time. Paused at a known
     time, the node goes on writing /clock at that time every tick, so within a flush window
-    the file holds every message up to the pause; killed then, the log keeps all of them."""
-    proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5')
+    the file holds every message up to the pause; killed then, the log keeps all of them.
+    Chunks as large as allowed (64 MiB), so only the flush window closes them."""
+    proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5', 'log.chunk_kib:=65536')
     held, _ = _pause_after(client, clock, 2.0)
     held_ns = round(held * 1e9)
     (bag,) = tmp_path.glob('tethernet_*')
