@@ -236,6 +236,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from ros_harness import (  # noqa: E402
+    NODE_START_S,
     Client,
     NodeProcess,
     claimed_domain,
@@ -249,7 +250,7 @@ def _node_run(tmp_path, *extra):
     proc = NodeProcess(MISSION, f'log.directory:={tmp_path}', *extra, domain_id=domain)
     client = Client(domain)
     clock = client.subscribe(Clock, names.CLOCK)
-    client.call(Trigger, names.resolved(names.RESET), timeout=30.0)
+    client.call(Trigger, names.resolved(names.RESET), timeout=NODE_START_S)
     assert client.call(Trigger, names.resolved(names.LAUNCH)).success
     return proc, client, clock
 
@@ -315,8 +316,9 @@ def _readable(path):
 def test_sigkill_loses_only_the_unflushed_chunk_and_recover_fixes_it(tmp_path):
     """The writer closes a chunk at least every log.flush_s of wall time. Paused at a known
     time, the node goes on writing /clock at that time every tick, so within a flush window
-    the file holds every message up to the pause; killed then, the log keeps all of them."""
-    proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5')
+    the file holds every message up to the pause; killed then, the log keeps all of them.
+    Chunks as large as allowed (64 MiB), so only the flush window closes them."""
+    proc, client, clock = _node_run(tmp_path, 'log.flush_s:=0.5', 'log.chunk_kib:=65536')
     held, _ = _pause_after(client, clock, 2.0)
     held_ns = round(held * 1e9)
     (bag,) = tmp_path.glob('tethernet_*')
