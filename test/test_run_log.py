@@ -155,8 +155,13 @@ def test_mcap_into_an_existing_path_is_refused_before_the_run(tmp_path):
 
 
 # -- the bag as rosbag2 tools see it ----------------------------------------------------------
-UNDECODABLE_BY_ROSBAGS = {  # rosbags 0.11.9 quirk: a CDR message ending in an empty float64[]
-    '/tethernet_capture/metrics'}  # JointState with empty velocity and effort
+def _rosbags_decoded(bag):
+    """Topic -> [(log_time_ns, message)] for every message of the bag, decoded by rosbags."""
+    decoded = defaultdict(list)
+    with AnyReader([bag]) as reader:
+        for conn, stamp, raw in reader.messages():
+            decoded[conn.topic].append((stamp, reader.deserialize(raw, conn.msgtype)))
+    return decoded
 
 
 def _bag_counts(bag):
@@ -210,14 +215,11 @@ def test_rosbags_opens_the_simulated_bag_and_decodes_it(cli_log):
     assert sum(counts.values()) == summary['mcap']['messages']
     expected = _read_all(_mcap(bag))
     assert counts == {t: len(m) for t, m in expected.items()}
-    decoded = defaultdict(list)
-    with AnyReader([bag]) as reader:
-        for conn, stamp, raw in reader.messages():
-            if conn.topic not in UNDECODABLE_BY_ROSBAGS:
-                decoded[conn.topic].append((stamp, reader.deserialize(raw, conn.msgtype)))
-    assert set(decoded) == NODE_TOPICS - UNDECODABLE_BY_ROSBAGS
-    for topic, messages in decoded.items():
-        assert len(messages) == counts[topic]
+    decoded = _rosbags_decoded(bag)
+    assert {t: len(m) for t, m in decoded.items()} == counts  # every topic, metrics included
+    metrics = [dict(zip(m.name, m.position)) for _, m in decoded[METRICS]]
+    assert metrics == [dict(zip(m.name, m.position)) for _, m in expected[METRICS]]
+    assert all(len(m.velocity) == len(m.effort) == len(m.name) for _, m in decoded[METRICS])
     clock = [(t, m.clock.sec * 10**9 + m.clock.nanosec) for t, m in decoded['/clock']]
     assert clock == [(t, m.clock.sec * 10**9 + m.clock.nanosec) for t, m in expected['/clock']]
     ours, theirs = expected['/tethernet_capture/net_markers'][-1][1], decoded[
@@ -271,6 +273,11 @@ def test_sigterm_leaves_a_complete_indexed_log(tmp_path):
     # every message the node published during the run is in the file, and in the bag
     assert report['result']['published'] == {t: len(m) for t, m in topics.items()}
     assert _bag_counts(bag) == report['result']['published']
+    # and rosbags decodes every one of them (its CDR reader, not only its index)
+    decoded = _rosbags_decoded(bag)
+    assert {t: len(m) for t, m in decoded.items()} == report['result']['published']
+    last = dict(zip(decoded[METRICS][-1][1].name, decoded[METRICS][-1][1].position))
+    assert last == dict(zip(topics[METRICS][-1][1].name, topics[METRICS][-1][1].position))
     assert json.loads(_cli('log', 'info', str(bag), '--json').stdout) == report
 
 

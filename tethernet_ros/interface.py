@@ -38,7 +38,8 @@ TOPICS = [
      'per block: position = distance from the launcher (m), velocity = speed (m/s), '
      'effort = towing-tether tension (N)'),
     (METRICS, 'sensor_msgs/msg/JointState', 'node.metrics_rate_hz',
-     'deployment and capture metrics, name[k] labels position[k]'),
+     'deployment and capture metrics: name[k] labels position[k]; velocity and effort '
+     'NaN (not measured)'),
     (DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'node.diagnostics_rate_hz',
      'solver health and state'),
 ]

@@ -3,6 +3,7 @@
 The bulky ones (markers, block states) come serialised (ros/cdr.py), with their type names."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,10 +175,15 @@ def towing_tension(model: NetModel, tension: np.ndarray) -> np.ndarray:
 
 def metrics(values: dict, time_s: float) -> JointState:
     """The `~/metrics` values (outcome.metric_values) as a stamped JointState: `name[k]`
-    labels `position[k]` (a value not given is -1)."""
+    labels `position[k]` (a value not given is -1); `velocity` and `effort` hold one NaN per
+    metric ("not measured", as sensor_msgs/BatteryState marks an unmeasured value). Not left
+    empty: rosbags' CDR reader aligns an empty float64[] to 8 bytes where Fast CDR writes no
+    padding, and rejects the message (docs/logs.md)."""
+    unmeasured = [math.nan] * len(METRIC_NAMES)
     return JointState(header=Header(stamp=stamp(time_s), frame_id=FRAME_ID),
                       name=list(METRIC_NAMES),
-                      position=[float(values.get(n, -1.0)) for n in METRIC_NAMES])
+                      position=[float(values.get(n, -1.0)) for n in METRIC_NAMES],
+                      velocity=unmeasured, effort=unmeasured)
 
 
 def diagnostics(level: bytes, state: str, values: dict, time_s: float) -> DiagnosticArray:
