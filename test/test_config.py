@@ -91,10 +91,10 @@ def test_builtin_defaults_are_config_default_yaml():
     assert load_config(CONFIG_DIR / 'default.yaml') == Config()
 
 
-def test_readme_config_reference_is_generated_from_the_schema():
+def test_docs_config_reference_is_generated_from_the_schema():
     from tethernet_ros.config import reference_markdown
-    readme = (CONFIG_DIR.parent / 'README.md').read_text()
-    block = readme.split('<!-- config-reference:start -->\n')[1].split(
+    page = (CONFIG_DIR.parent / 'docs' / 'config.md').read_text()
+    block = page.split('<!-- config-reference:start -->\n')[1].split(
         '<!-- config-reference:end -->')[0]
     assert block == reference_markdown()
 

@@ -1,6 +1,6 @@
 """Mesh convergence of the paper's case (docs/model.md section 8): with the damping and the
 unfolding resistance properties of the tether segment, refining 4 to 8 elements per segment
-changes little. (From 2 to 4 it does not yet: the README's "Mesh convergence".)"""
+changes little. (From 2 to 4 it does not yet: docs/validation.md.)"""
 from tethernet_ros.capture.simulation import simulate
 from tethernet_ros.config import load_config
 

@@ -123,6 +123,6 @@ def test_the_result_does_not_change_with_the_run_length(mission_10s, mission_60s
 
 @pytest.mark.xfail(strict=True, reason='issue 11, open: the spin at 60 s is 12.0 deg/s (seeds 1-3: '
                    '8.9, 10.8, 11.0), the towing and the winch turn it into a libration but do not '
-                   'take it out; the README, the default mission')
+                   'take it out; docs/model.md section 12')
 def test_the_spin_is_taken_out_within_60_s(mission_60s):
     assert mission_60s['spin_after_deg_s'] <= 0.5 * mission_60s['spin_before_deg_s']

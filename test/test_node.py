@@ -182,14 +182,14 @@ def test_bad_params_file_value_exits_2(tmp_path):
     assert 'launch.speed_mps' in out and 'Traceback' not in out
 
 
-def test_readme_lists_every_topic_service_and_parameter():
+def test_docs_list_every_topic_and_service():
     from tethernet_ros.interface import interface_markdown
-    readme = (CONFIG_DIR.parent / 'README.md').read_text()
-    block = readme.split('<!-- ros-interface:start -->\n')[1].split('<!-- ros-interface:end -->')[0]
+    page = (CONFIG_DIR.parent / 'docs' / 'interface.md').read_text()
+    block = page.split('<!-- ros-interface:start -->\n')[1].split('<!-- ros-interface:end -->')[0]
     assert block == interface_markdown()
 
 
-def test_node_advertises_what_the_readme_says(session):
+def test_node_advertises_what_the_docs_say(session):
     from tethernet_ros.interface import SERVICES, TOPICS
     node = session.client.node
     deadline = time.monotonic() + 15.0

@@ -41,7 +41,7 @@ def test_baseline_rebounds_after_the_maximum(baseline):
 
 def test_main_tether_tension_peaks_at_full_deployment_like_the_papers(baseline):
     """Fig. 9 way (most loaded main element, 0.1 s average): within a factor of 2 of the
-    paper's 2.6 N, inside 1.0-2.0 s. (Side and towing peak in the launch snap: README.)"""
+    paper's 2.6 N, inside 1.0-2.0 s. (Side and towing: docs/validation.md.)"""
     paper = PAPER_BASELINE['peak_tension_n']['main']
     assert paper / 2 <= baseline['fig9_tension_n']['main']['mean'] <= 2 * paper
     when = baseline['fig9_tension_time_s']['main']

@@ -100,7 +100,7 @@ def test_momentum_conserved_without_external_force(free_cfg):
 
 
 def test_energy_drift_bounded_without_damping(free_cfg):
-    """Undamped, tension-only switching pumps energy near the linear limit (README), so this
+    """Undamped, tension-only switching pumps energy near the linear limit (model.md 2.1), so this
     runs at a quarter of the stable step, where the drift must stay under 0.5 %."""
     cfg = free_cfg.replace(**{'solver.damping_ratio': 0.0, 'solver.cfl_fraction': 0.25,
                               'launch.unfold_resistance_n': 0.0})

@@ -554,7 +554,7 @@ def applies_at_once(key: str) -> bool:
 
 
 def reference_markdown() -> str:
-    """The config reference table (README), generated from the schema."""
+    """The config reference table (docs/config.md), generated from the schema."""
     lines = ['| key | default | allowed | meaning | node: applies |', '|---|---|---|---|---|']
     for key, f in FIELDS.items():
         default = (f'{f.default:g}' if isinstance(f.default, float)

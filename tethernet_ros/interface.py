@@ -24,7 +24,7 @@ RESET = '~/reset'
 PAUSE = '~/pause'
 CLOSE = '~/close'
 
-# (name, type, rate, content): the README's topic table
+# (name, type, rate, content): the topic table of docs/interface.md
 TOPICS = [
     (CLOCK, 'rosgraph_msgs/msg/Clock', 'every tick (node.step_rate_hz)',
      'simulated time, every tick'),
@@ -43,7 +43,7 @@ TOPICS = [
     (DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'node.diagnostics_rate_hz',
      'solver health and state'),
 ]
-# (name, type, what it does): the README's service table
+# (name, type, what it does): the service table of docs/interface.md
 SERVICES = [
     (LAUNCH, 'std_srvs/srv/Trigger', 'fire the launcher (state idle only)'),
     (RESET, 'std_srvs/srv/Trigger', 'rebuild the model from the current parameters'),
@@ -81,7 +81,7 @@ def resolved(name: str, block: int | None = None) -> str:
 
 
 def interface_markdown() -> str:
-    """The README's topic and service tables."""
+    """The topic and service tables of docs/interface.md."""
     lines = ['| topic | type | rate | content |', '|---|---|---|---|']
     lines += [f'| `{name}` | `{kind}` | {rate} | {what} |' for name, kind, rate, what in TOPICS]
     lines += ['', '| service | type | does |', '|---|---|---|']
