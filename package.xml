@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>tethernet_ros</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Rectangular tether-net deployment and capture rehearsal: a numba solver, an rclpy node, MCAP logs and campaigns.</description>
   <maintainer email="tethernet@example.com">tethernet_ros developers</maintainer>
   <license>Apache-2.0</license>
@@ -29,5 +29,6 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <rosdoc2>rosdoc2.yaml</rosdoc2>
   </export>
 </package>

@@ -32,13 +32,15 @@ if _SOURCE.is_dir() and _SOURCE != (_HERE.parent / 'bench' / 'results').resolve(
                     ignore=shutil.ignore_patterns('*.json', '*.jsonl', '*.csv'))
 
 _LIST_ITEM = re.compile(r'^\s*- ')
+_MARKUP = re.compile(r'([|*])|(?<=\w)(_)(?=\W|$)')
 
 
-def _blank_lines_around_lists(app, what, name, obj, options, lines):
-    """Docstrings write lists as plain text ("...:" then "- item" lines, continuations
-    indented): give them the blank lines reStructuredText needs before and after a list."""
+def _plain_text_docstrings(app, what, name, obj, options, lines):
+    """The docstrings are plain text: `|x|` is an absolute value, `a * b` a product, `name_`
+    a name, and lists are "...:" then "- item" lines (continuations indented). Escape what is
+    markup in reStructuredText, and give lists the blank lines it needs around them."""
     out, in_list = [], False
-    for line in lines:
+    for line in (_MARKUP.sub(lambda m: '\\' + m.group(0), line) for line in lines):
         item = bool(_LIST_ITEM.match(line))
         if item and not in_list and out and out[-1].strip():
             out.append('')
@@ -53,5 +55,5 @@ def _blank_lines_around_lists(app, what, name, obj, options, lines):
 
 
 def setup(app):
-    """Register the docstring list fix."""
-    app.connect('autodoc-process-docstring', _blank_lines_around_lists)
+    """Read the docstrings as plain text."""
+    app.connect('autodoc-process-docstring', _plain_text_docstrings)

@@ -1,3 +1,3 @@
 """tethernet_ros: rectangular tether-net deployment and capture rehearsal."""
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'
