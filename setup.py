@@ -12,7 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.rviz')),
+        (f'share/{PACKAGE}/config',  # params files, the RViz config, the Foxglove layouts
+         glob('config/*.yaml') + glob('config/*.rviz') + glob('config/*.json')),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
     ],
     package_data={PACKAGE: ['py.typed']},
