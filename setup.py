@@ -39,7 +39,8 @@ setup(
             'ros-jazzy-common-interfaces',
             'ros-jazzy-rmw-fastrtps-cpp',
         ],
-        'test': ['pytest>=8', 'ruff>=0.8', 'rosbags>=0.11', 'websockets>=13', 'protobuf>=5'],
+        'test': ['pytest>=8', 'ruff>=0.8', 'rosbags>=0.11', 'websockets>=13', 'protobuf>=5',
+                 'rosdoc2>=0.2,<0.3'],  # rosdoc2: the API reference (test/test_docs.py)
     },
     zip_safe=False,
     maintainer='tethernet_ros developers',

@@ -2,13 +2,10 @@
 version the package carries, and the API reference built by rosdoc2 without a warning."""
 import os
 import re
-import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
-
-import pytest
 
 import tethernet_ros
 
@@ -73,8 +70,6 @@ def test_package_xml_setup_py_and_the_changelog_carry_one_version():
     assert version == setup_py == tethernet_ros.__version__ == released[0]
 
 
-@pytest.mark.skipif(shutil.which('rosdoc2', path=str(Path(sys.executable).parent)) is None,
-                    reason='rosdoc2 not installed (pip install -e .[test])')
 def test_the_api_reference_builds_without_warnings(tmp_path):
     bin_dir = str(Path(sys.executable).parent)  # rosdoc2 calls sphinx-apidoc from PATH
     env = {**os.environ, 'PATH': bin_dir + os.pathsep + os.environ.get('PATH', '')}
