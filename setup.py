@@ -7,12 +7,13 @@ PACKAGE = 'tethernet_ros'
 
 setup(
     name=PACKAGE,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.rviz')),
+        (f'share/{PACKAGE}/config',  # params files, the RViz config, the Foxglove layouts
+         glob('config/*.yaml') + glob('config/*.rviz') + glob('config/*.json')),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
     ],
     package_data={PACKAGE: ['py.typed']},
@@ -39,7 +40,8 @@ setup(
             'ros-jazzy-rmw-fastrtps-cpp',
         ],
         'test': ['pytest>=8', 'pytest-xdist>=3.5', 'ruff>=0.8', 'rosbags>=0.11',
-                 'websockets>=13', 'protobuf>=5'],
+                 'websockets>=13', 'protobuf>=5',
+                 'rosdoc2>=0.2,<0.3'],  # rosdoc2: the API reference (test/test_docs.py)
     },
     zip_safe=False,
     maintainer='tethernet_ros developers',

@@ -1,9 +1,9 @@
 """Mesh convergence of the paper's case (docs/model.md section 8): with the damping and the
 unfolding resistance properties of the tether segment, refining 4 to 8 elements per segment
-changes little. (From 2 to 4 it does not yet: the README's "Mesh convergence".)
+changes little. (From 2 to 4 it does not yet: docs/validation.md.)
 
 The deployment is chaotic (one seed's indices move by up to 0.4 % with the stowed state), so
-the check is on ensemble means, the README's ensemble of 8 seeds at both resolutions, and it
+the check is on ensemble means, docs/validation.md's ensemble of 8 seeds at both resolutions, and it
 also checks that this verdict cannot flip with the seeds: the limit clears the observed change
 by three standard errors of the difference of the two means."""
 import numpy as np

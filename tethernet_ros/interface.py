@@ -37,7 +37,7 @@ STEP = '~/step'
 TETHER_JOINT = 'main_tether'    # the JointState names of the two lines
 CLOSING_LINE_JOINT = 'closing_line'
 
-# (name, type, rate, content): the README's topic table
+# (name, type, rate, content): the topic table of docs/interface.md
 TOPICS = [
     (CLOCK, 'rosgraph_msgs/msg/Clock', 'every tick (node.step_rate_hz)',
      'simulated time, every tick'),
@@ -51,7 +51,8 @@ TOPICS = [
      'per block: position = distance from the launcher (m), velocity = speed (m/s), '
      'effort = towing-tether tension (N)'),
     (METRICS, 'sensor_msgs/msg/JointState', 'node.metrics_rate_hz',
-     'deployment and capture metrics, name[k] labels position[k]'),
+     'deployment and capture metrics: name[k] labels position[k]; velocity and effort '
+     'NaN (not measured)'),
     (DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'node.diagnostics_rate_hz',
      'solver health and state; the commands received, rejected, clipped and timed out'),
     (TARGET_ODOM, 'nav_msgs/msg/Odometry', 'node.state_rate_hz',
@@ -78,7 +79,7 @@ COMMANDS = [
      f'`{FRAME_ID}` or `{CHASER_FRAME}` (body axes, rotated with the chaser)'),
     (WINCH_TENSION, 'std_msgs/msg/Float64', 'the main tether winch\'s tension setpoint (N)'),
 ]
-# (name, type, what it does): the README's service table
+# (name, type, what it does): the service table of docs/interface.md
 SERVICES = [
     (LAUNCH, 'std_srvs/srv/Trigger', 'fire the launcher (state idle only)'),
     (RESET, 'std_srvs/srv/Trigger', 'rebuild the model from the current parameters'),
@@ -118,7 +119,7 @@ def resolved(name: str, block: int | None = None) -> str:
 
 
 def interface_markdown() -> str:
-    """The README's topic and service tables."""
+    """The topic and service tables of docs/interface.md."""
     lines = ['| topic | type | rate | content |', '|---|---|---|---|']
     lines += [f'| `{name}` | `{kind}` | {rate} | {what} |'
               for name, kind, rate, what in TOPICS + OPTIONAL_TOPICS]
