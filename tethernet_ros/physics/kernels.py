@@ -56,40 +56,6 @@ def _element_rate(x, v, i, j, dx, dy, dz, inv):
             + (v[j, 2] - v[i, 2]) * dz) * inv
 
 
-@njit(cache=True, boundscheck=False)
-def _unfolding_tension(net, state, first):
-    """The unfolding resistance (N) of the folded segment whose elements start at `first`,
-    or -1.0 once the segment has been pulled out (the sum of its elements' lengths past its
-    rest length): its elements are then unfolded for good.
-
-    The resistance belongs to the tether segment between two grid nodes (or a grid node and
-    a block), whatever the number of elements it is divided into: a Coulomb tension up to
-    `unfold_force_n` while its chord lengthens, below m_red (chord rate) / dt_1, m_red its
-    ends' reduced mass and dt_1 the step of the net at subdivisions 1: the impulse that
-    would stop the chord within a step there (`Net`; docs/model.md section 2.2).
-    """
-    x, v = state.x, state.v
-    last = first + net.segment_elements - 1
-    path = 0.0
-    for e in range(first, last + 1):
-        a = net.elem_i[e]
-        b = net.elem_j[e]
-        path += math.sqrt((x[b, 0] - x[a, 0]) ** 2 + (x[b, 1] - x[a, 1]) ** 2
-                          + (x[b, 2] - x[a, 2]) ** 2)
-    if path > net.rest_length[first] * net.segment_elements:
-        return -1.0
-    i = net.elem_i[first]
-    j = net.elem_j[last]
-    dx = x[j, 0] - x[i, 0]
-    dy = x[j, 1] - x[i, 1]
-    dz = x[j, 2] - x[i, 2]
-    length_sq = dx * dx + dy * dy + dz * dz
-    if length_sq <= 1e-24:
-        return 0.0
-    return _resistance(net, first, _element_rate(x, v, i, j, dx, dy, dz,
-                                                 1.0 / math.sqrt(length_sq)))
-
-
 @njit(cache=True, boundscheck=False, inline='always')
 def _resistance(net, e, growth):
     """The unfolding resistance law (N) of element e's segment, its chord lengthening at
@@ -99,64 +65,120 @@ def _resistance(net, e, growth):
     return min(net.unfold_force_n, net.segment_reduced_mass[e] * growth / net.unfold_dt_s)
 
 
+@njit(cache=True, boundscheck=False, inline='always')
+def _pull(force, i, j, t, inv, dx, dy, dz):
+    """Add tension t (N) along the chord (dx, dy, dz) of length 1 / inv: +node i, -node j."""
+    s = t * inv
+    fx = s * dx
+    fy = s * dy
+    fz = s * dz
+    force[i, 0] += fx
+    force[i, 1] += fy
+    force[i, 2] += fz
+    force[j, 0] -= fx
+    force[j, 1] -= fy
+    force[j, 2] -= fz
+
+
 @njit(cache=True, boundscheck=False)
 def truss_forces(net, state):
     """Add tether forces to the state's `force` (n, 3); write its `tension` (e,) in N.
 
     Taut: k (l - l0) + c dl/dt, clipped at zero: tethers never push (eq. 1-2). Slack: nothing,
     except in a segment still `folded` (never yet pulled out), where every slack element
-    carries the segment's unfolding resistance (`_unfolding_tension`).
+    carries the segment's unfolding resistance (`_resistance`).
+
+    One pass over the elements, segment by segment (a segment's elements are consecutive):
+    a folded segment's length is summed as its elements are stepped, and its slack elements,
+    whose tension needs that sum, get their force once the segment is done. A node inside a
+    segment has no other element, a segment's end nodes one each from it: the forces are
+    added in the same order, to the bit, as by a pass per element.
     """
     x, v, force, tension, folded = state.x, state.v, state.force, state.tension, state.folded
     elem_i, elem_j, rest_length = net.elem_i, net.elem_j, net.rest_length
     stiffness, damping = net.stiffness, net.damping
     per_segment = net.segment_elements
-    if per_segment > 1:  # each folded segment's resistance, into its elements' `tension`
-        for first in range(0, elem_i.shape[0], per_segment):
-            if folded[first]:
-                resistance = _unfolding_tension(net, state, first)
-                for e in range(first, first + per_segment):
-                    if resistance < 0.0:
-                        folded[e] = False
-                    else:
-                        tension[e] = resistance
-    for e in range(elem_i.shape[0]):
-        i = elem_i[e]
-        j = elem_j[e]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
-        length_sq = dx * dx + dy * dy + dz * dz
-        l0 = rest_length[e]
-        t = 0.0
-        inv = 0.0
-        if length_sq > l0 * l0:
-            if per_segment == 1:
-                folded[e] = False  # the element is its segment, now pulled out
-            length = math.sqrt(length_sq)
-            inv = 1.0 / length
-            t = stiffness[e] * (length - l0) + damping[e] * _element_rate(x, v, i, j, dx, dy,
-                                                                          dz, inv)
-            if t < 0.0:
-                t = 0.0
-        elif folded[e] and length_sq > 1e-24:
-            inv = 1.0 / math.sqrt(length_sq)
-            if per_segment > 1:
-                t = tension[e]  # the segment's resistance, written above
-            else:  # a one-element segment: its chord is the element (the hot case)
+    if per_segment == 1:  # each element is its segment (the hot case): its chord
+        for e in range(elem_i.shape[0]):
+            i = elem_i[e]
+            j = elem_j[e]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length_sq = dx * dx + dy * dy + dz * dz
+            l0 = rest_length[e]
+            t = 0.0
+            inv = 0.0
+            if length_sq > l0 * l0:
+                folded[e] = False  # pulled out
+                length = math.sqrt(length_sq)
+                inv = 1.0 / length
+                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
+                    x, v, i, j, dx, dy, dz, inv)
+                if t < 0.0:
+                    t = 0.0
+            elif folded[e] and length_sq > 1e-24:
+                inv = 1.0 / math.sqrt(length_sq)
                 t = _resistance(net, e, _element_rate(x, v, i, j, dx, dy, dz, inv))
-        tension[e] = t
-        if t > 0.0:
-            s = t * inv
-            fx = s * dx
-            fy = s * dy
-            fz = s * dz
-            force[i, 0] += fx
-            force[i, 1] += fy
-            force[i, 2] += fz
-            force[j, 0] -= fx
-            force[j, 1] -= fy
-            force[j, 2] -= fz
+            tension[e] = t
+            if t > 0.0:
+                _pull(force, i, j, t, inv, dx, dy, dz)
+        return
+    for first in range(0, elem_i.shape[0], per_segment):
+        last = first + per_segment - 1
+        unfolding = folded[first]
+        path = 0.0  # the folded segment's length along its elements
+        for e in range(first, last + 1):
+            i = elem_i[e]
+            j = elem_j[e]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length_sq = dx * dx + dy * dy + dz * dz
+            l0 = rest_length[e]
+            t = 0.0
+            if length_sq > l0 * l0:
+                length = math.sqrt(length_sq)
+                path += length
+                inv = 1.0 / length
+                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
+                    x, v, i, j, dx, dy, dz, inv)
+                if t < 0.0:
+                    t = 0.0
+                if t > 0.0:
+                    _pull(force, i, j, t, inv, dx, dy, dz)
+            elif unfolding:
+                path += math.sqrt(length_sq)
+                if length_sq > 1e-24:
+                    t = -1.0  # slack in a folded segment: its resistance, once the sum is known
+            tension[e] = t
+        if not unfolding:
+            continue
+        resistance = 0.0
+        if path > rest_length[first] * per_segment:  # pulled out, for good
+            for e in range(first, last + 1):
+                folded[e] = False
+        else:
+            i = elem_i[first]
+            j = elem_j[last]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length_sq = dx * dx + dy * dy + dz * dz
+            if length_sq > 1e-24:
+                resistance = _resistance(net, first, _element_rate(
+                    x, v, i, j, dx, dy, dz, 1.0 / math.sqrt(length_sq)))
+        for e in range(first, last + 1):
+            if tension[e] < 0.0:
+                tension[e] = resistance
+                if resistance > 0.0:
+                    i = elem_i[e]
+                    j = elem_j[e]
+                    dx = x[j, 0] - x[i, 0]
+                    dy = x[j, 1] - x[i, 1]
+                    dz = x[j, 2] - x[i, 2]
+                    _pull(force, i, j, resistance, 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz),
+                          dx, dy, dz)
 
 
 @njit(cache=True, boundscheck=False)
