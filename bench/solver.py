@@ -7,7 +7,8 @@ closing line, towing), and `deployment_self_contact`, the paper's deployment wit
 tether-tether contact. `phase_us_per_step`: wall time per step in the deployment (before
 the first touch of the target) and in the dense contact (from the wrap on), each a median
 over the repeats; `step_cost_vs_truss_only`: the mean step against the truss-only step of
-the same subdivisions.
+the same subdivisions; `contact_solves_per_sim_s`: how often per simulated second
+tether-tether contact is detected and solved (at every step today: the steps per second).
 """
 from __future__ import annotations
 
@@ -112,7 +113,9 @@ def contact_row(case: str, subdivisions: int, truss_step_s: float) -> dict:
            'phase_vs_truss_only': {k: (None if v is None else v * 1e-6 / truss_step_s)
                                    for k, v in phase_us.items()},
            'result': outcome['result'] if outcome else None}
-    row.update(s.contact_summary() or {})
+    summary = s.contact_summary() or {}
+    row['contact_solves_per_sim_s'] = summary.get('steps', 0) / run.time_s
+    row.update(summary)
     return row
 
 
