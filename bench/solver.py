@@ -1,6 +1,7 @@
 """Solver benchmark: prints one JSON object (see `rows`) and writes bench/results/solver.json.
 
-Run: python bench/solver.py. Rows without contact: the paper's deployment (truss only) at
+Run: python bench/solver.py (`--truss-only`: the truss rows and the numpy reference alone,
+written to bench/results/solver_truss.json). Rows without contact: the paper's deployment (truss only) at
 subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4: `mission`, the
 default mission (config/default.yaml) run for 10 s through CaptureRun (deployment, wrap,
 closing line, towing), and `deployment_self_contact`, the paper's deployment with
@@ -36,6 +37,7 @@ CONTACT_REPEATS = 5  # contact rows: median of 5, as for the truss rows
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 RESULTS = Path(__file__).resolve().parent / 'results' / 'solver.json'
+TRUSS_RESULTS = RESULTS.with_name('solver_truss.json')
 MISSION_S = 10.0
 SUBDIVISIONS = (1, 2, 4)
 
@@ -152,18 +154,22 @@ def compile_times() -> dict:
 
 def main() -> None:
     from tethernet_ros.physics import kernels
+    truss_only = '--truss-only' in sys.argv[1:]
     kernels.warm_up()
     rows = [kernel_row(n) for n in SUBDIVISIONS]
     ref = [numpy_row(r['subdivisions'], r) for r in rows]
     truss_step = {r['subdivisions']: r['wall_s_per_sim_s'] * r['dt_s'] for r in rows}
-    for case in ('mission', 'deployment_self_contact'):
-        rows += [contact_row(case, n, truss_step[n]) for n in SUBDIVISIONS]
+    if not truss_only:
+        for case in ('mission', 'deployment_self_contact'):
+            rows += [contact_row(case, n, truss_step[n]) for n in SUBDIVISIONS]
     report = {'benchmark': 'solver', 'repeats': REPEATS, 'contact_repeats': CONTACT_REPEATS,
               'config': CONFIG.name, 'threads': 1, 'python': platform.python_version(),
               'machine': platform.machine(), 'cpus': os.cpu_count(),
-              'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref}
+              'load_average': os.getloadavg(), 'rows': rows, 'numpy_reference': ref}
+    if not truss_only:
+        report['numba_compile'] = compile_times()
     text = json.dumps(report, indent=2)
-    RESULTS.write_text(text + '\n')
+    (TRUSS_RESULTS if truss_only else RESULTS).write_text(text + '\n')
     print(text)
 
 

@@ -81,6 +81,15 @@ def _pull(force, i, j, t, inv, dx, dy, dz):
 
 
 @njit(cache=True, boundscheck=False)
+def _any_folded(folded, per_segment):
+    """True if some segment (its first element) is still folded."""
+    for first in range(0, folded.shape[0], per_segment):
+        if folded[first]:
+            return True
+    return False
+
+
+@njit(cache=True, boundscheck=False)
 def truss_forces(net, state):
     """Add tether forces to the state's `force` (n, 3); write its `tension` (e,) in N.
 
@@ -123,6 +132,27 @@ def truss_forces(net, state):
             tension[e] = t
             if t > 0.0:
                 _pull(force, i, j, t, inv, dx, dy, dz)
+        return
+    if not _any_folded(folded, per_segment):  # every segment pulled out: elastic only
+        for e in range(elem_i.shape[0]):
+            i = elem_i[e]
+            j = elem_j[e]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length_sq = dx * dx + dy * dy + dz * dz
+            l0 = rest_length[e]
+            t = 0.0
+            if length_sq > l0 * l0:
+                length = math.sqrt(length_sq)
+                inv = 1.0 / length
+                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
+                    x, v, i, j, dx, dy, dz, inv)
+                if t < 0.0:
+                    t = 0.0
+                if t > 0.0:
+                    _pull(force, i, j, t, inv, dx, dy, dz)
+            tension[e] = t
         return
     for first in range(0, elem_i.shape[0], per_segment):
         last = first + per_segment - 1
