@@ -43,19 +43,23 @@ def fly(seed: int, subdivisions: int, duration_s: float) -> dict:
             'wall_s': wall, 'real_time_factor': duration_s / wall}
 
 
+def _within(before: float | None, after: float | None, tolerance: float) -> bool:
+    """Both absent, or both present and at most `tolerance` apart."""
+    if before is None or after is None:
+        return before is after
+    return abs(after - before) <= tolerance
+
+
 def compare(before: dict, after: dict) -> list[dict]:
     """Per seed: whether `after` keeps `before`'s result, wrap and closing times."""
     rows = []
     for b, a in zip(before['runs'], after['runs']):
-        def within(key, tol):
-            if b[key] is None or a[key] is None:
-                return b[key] is a[key]
-            return abs(a[key] - b[key]) <= tol
+        same = (b['result'] == a['result']
+                and _within(b['wrap_time_s'], a['wrap_time_s'], WRAP_TOLERANCE_S)
+                and _within(b['closed_s'], a['closed_s'], CLOSED_TOLERANCE_S))
         rows.append({'seed': b['seed'], 'result': (b['result'], a['result']),
                      'wrap_time_s': (b['wrap_time_s'], a['wrap_time_s']),
-                     'closed_s': (b['closed_s'], a['closed_s']),
-                     'same': (b['result'] == a['result'] and within('wrap_time_s', WRAP_TOLERANCE_S)
-                              and within('closed_s', CLOSED_TOLERANCE_S))})
+                     'closed_s': (b['closed_s'], a['closed_s']), 'same': same})
     return rows
 
 

@@ -1,10 +1,10 @@
 """Solver benchmark: prints one JSON object (see `rows`) and writes bench/results/solver.json.
 
 Run: python bench/solver.py (`--truss-only`: the truss rows and the numpy reference alone,
-written to bench/results/solver_truss.json). Rows without contact: the paper's deployment (truss only) at
-subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4: `mission`, the
-default mission (config/default.yaml) run for 10 s through CaptureRun (deployment, wrap,
-closing line, towing), and `deployment_self_contact`, the paper's deployment with
+written to bench/results/solver_truss.json). Rows without contact: the paper's deployment
+(truss only) at subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4:
+`mission`, the default mission (config/default.yaml) run for 10 s through CaptureRun
+(deployment, wrap, closing line, towing), and `deployment_self_contact`, the paper's deployment with
 tether-tether contact. `phase_us_per_step`: wall time per step in the deployment (before
 the first touch of the target) and in the dense contact (from the wrap on), each a median
 over the repeats; `step_cost_vs_truss_only`: the mean step against the truss-only step of
