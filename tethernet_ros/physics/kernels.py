@@ -101,7 +101,8 @@ def truss_forces(net, state):
     a folded segment's length is summed as its elements are stepped, and its slack elements,
     whose tension needs that sum, get their force once the segment is done. A node inside a
     segment has no other element, a segment's end nodes one each from it: the forces are
-    added in the same order, to the bit, as by a pass per element.
+    added in the same order, to the bit, as by a pass per element. Once every segment is
+    pulled out, a plain loop over the elements.
     """
     x, v, force, tension, folded = state.x, state.v, state.force, state.tension, state.folded
     elem_i, elem_j, rest_length = net.elem_i, net.elem_j, net.rest_length
