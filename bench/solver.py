@@ -1,13 +1,15 @@
 """Solver benchmark: prints one JSON object (see `rows`) and writes bench/results/solver.json.
 
-Run: python bench/solver.py. Rows without contact: the paper's deployment (truss only) at
-subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4: `mission`, the
-default mission (config/default.yaml) run for 10 s through CaptureRun (deployment, wrap,
-closing line, towing), and `deployment_self_contact`, the paper's deployment with
+Run: python bench/solver.py (`--truss-only`: the truss rows and the numpy reference alone,
+written to bench/results/solver_truss.json). Rows without contact: the paper's deployment
+(truss only) at subdivisions 1, 2, 4. Rows with `contact: true`, at subdivisions 1, 2, 4:
+`mission`, the default mission (config/default.yaml) run for 10 s through CaptureRun
+(deployment, wrap, closing line, towing), and `deployment_self_contact`, the paper's deployment with
 tether-tether contact. `phase_us_per_step`: wall time per step in the deployment (before
 the first touch of the target) and in the dense contact (from the wrap on), each a median
 over the repeats; `step_cost_vs_truss_only`: the mean step against the truss-only step of
-the same subdivisions.
+the same subdivisions; `contact_solves_per_sim_s`: how often per simulated second
+tether-tether contact is detected and solved (at every step today: the steps per second).
 """
 from __future__ import annotations
 
@@ -35,6 +37,7 @@ CONTACT_REPEATS = 5  # contact rows: median of 5, as for the truss rows
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'paper_deployment.yaml'
 MISSION = Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 RESULTS = Path(__file__).resolve().parent / 'results' / 'solver.json'
+TRUSS_RESULTS = RESULTS.with_name('solver_truss.json')
 MISSION_S = 10.0
 SUBDIVISIONS = (1, 2, 4)
 
@@ -112,7 +115,9 @@ def contact_row(case: str, subdivisions: int, truss_step_s: float) -> dict:
            'phase_vs_truss_only': {k: (None if v is None else v * 1e-6 / truss_step_s)
                                    for k, v in phase_us.items()},
            'result': outcome['result'] if outcome else None}
-    row.update(s.contact_summary() or {})
+    summary = s.contact_summary() or {}
+    row['contact_solves_per_sim_s'] = summary.get('steps', 0) / run.time_s
+    row.update(summary)
     return row
 
 
@@ -149,18 +154,22 @@ def compile_times() -> dict:
 
 def main() -> None:
     from tethernet_ros.physics import kernels
+    truss_only = '--truss-only' in sys.argv[1:]
     kernels.warm_up()
     rows = [kernel_row(n) for n in SUBDIVISIONS]
     ref = [numpy_row(r['subdivisions'], r) for r in rows]
     truss_step = {r['subdivisions']: r['wall_s_per_sim_s'] * r['dt_s'] for r in rows}
-    for case in ('mission', 'deployment_self_contact'):
-        rows += [contact_row(case, n, truss_step[n]) for n in SUBDIVISIONS]
+    if not truss_only:
+        for case in ('mission', 'deployment_self_contact'):
+            rows += [contact_row(case, n, truss_step[n]) for n in SUBDIVISIONS]
     report = {'benchmark': 'solver', 'repeats': REPEATS, 'contact_repeats': CONTACT_REPEATS,
               'config': CONFIG.name, 'threads': 1, 'python': platform.python_version(),
               'machine': platform.machine(), 'cpus': os.cpu_count(),
-              'rows': rows, 'numba_compile': compile_times(), 'numpy_reference': ref}
+              'load_average': os.getloadavg(), 'rows': rows, 'numpy_reference': ref}
+    if not truss_only:
+        report['numba_compile'] = compile_times()
     text = json.dumps(report, indent=2)
-    RESULTS.write_text(text + '\n')
+    (TRUSS_RESULTS if truss_only else RESULTS).write_text(text + '\n')
     print(text)
 
 
