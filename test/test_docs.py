@@ -13,8 +13,6 @@ from conftest import CONFIG_DIR
 
 ROOT = CONFIG_DIR.parent
 PAGES = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]
-# Pages other branches write (issue 19: docs/gnc.md); linked already, checked once they exist.
-PENDING = {ROOT / 'docs' / 'gnc.md'}
 LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)\)')
 FENCE = re.compile(r'^```.*?^```', re.S | re.M)
 
@@ -43,8 +41,6 @@ def test_every_link_in_the_readme_and_docs_resolves():
             continue  # no network here: external links are not followed
         path, _, anchor = target.partition('#')
         resolved = (page.parent / path).resolve() if path else page
-        if resolved in PENDING and not resolved.exists():
-            continue
         assert resolved.exists(), f'{page.name}: {target} does not exist'
         if anchor:
             assert anchor in _anchors(resolved), f'{page.name}: {target}: no such heading'
@@ -59,7 +55,6 @@ def test_every_docs_page_is_linked_from_the_readme_and_the_docs_index():
         for page in PAGES[1:]:
             if page.name != 'README.md':
                 assert page.resolve() in linked, f'{index}: no link to {page.name}'
-        assert PENDING <= linked
 
 
 def test_package_xml_setup_py_and_the_changelog_carry_one_version():
@@ -80,9 +75,6 @@ def test_the_api_reference_builds_without_warnings(tmp_path):
     assert proc.returncode == 0, log[-3000:]
     problems = [line for line in log.splitlines() if re.search(r'WARNING|ERROR|CRITICAL', line)
                 and not line.startswith('[rosdoc2] [INFO]')]
-    pending = [p.stem for p in PENDING if not p.exists()]
-    problems = [line for line in problems
-                if not any(re.search(rf"'{name}(\.md)?'", line) for name in pending)]
     assert not problems, '\n'.join(problems)
     html = tmp_path / 'out' / 'tethernet_ros'
     for page in ('index.html', 'modules.html', 'interface.html', 'validation.html',
