@@ -3,7 +3,7 @@
 `python bench/converge.py [--subdivisions 1,2,4,8,16] [--ensemble 4] [--trends 1,4]` runs
 config/paper_deployment.yaml at each `net.subdivisions` as a seeded ensemble (the same seeds
 at every resolution), prints one JSON object and writes bench/results/converge.json, the
-Markdown table bench/results/converge.md (the README's) and the plot
+Markdown table bench/results/converge.md (docs/validation.md's) and the plot
 bench/results/converge.png; and the paper's block-mass and launch-speed sweeps (6 s runs, as
 test/test_reproduction.py) at each resolution of `--trends`, in
 bench/results/converge_trends.md. Ensembles are small (4 by default): the machine is shared.

@@ -7,7 +7,7 @@
 # 12); the node at 1.25x real time, so the demo (`tethernet mission`) flies it in about
 # 2.5 min. `--set solver.duration_s=20` for the capture alone.
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
-# Every key, its unit and allowed range: README "Config reference".
+# Every key, its unit and allowed range: docs/config.md.
 tethernet_capture:
   ros__parameters:
     net:

@@ -1,7 +1,7 @@
 # The paper's reference case (Yue et al. 2023, Table 1-3): deployment in space, no target, no
 # self-contact (the solver core's reference; with contact.self_enabled it stays in tolerance).
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
-# Every key, its unit and allowed range: README "Config reference".
+# Every key, its unit and allowed range: docs/config.md.
 tethernet_capture:
   ros__parameters:
     net:

@@ -1,7 +1,7 @@
 """`capture_node`: a CaptureRun stepped in real time against the rotating target, over ROS 2.
 
 ROS wiring only: publishers, services and parameters (names in tethernet_ros.interface; see
-the README's generated tables), the run log's lifecycle and the publishing rates. The run's
+docs/interface.md's generated tables), the run log's lifecycle and the publishing rates. The run's
 rules and states are CaptureRun's (capture/run.py), the pacing is Pacer's (ros/pacer.py),
 the messages are built in ros/messages.py and ros/bodies.py, the user's commands are
 checked and held by ros/commands.py (docs/gnc.md). The stepping timer and the services run in
