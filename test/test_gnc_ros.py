@@ -118,6 +118,17 @@ def _plain(value):
     return value
 
 
+def _bits(value):
+    """`value` (a _plain message, or lists of them) with every float as its IEEE 754 bits:
+    "bit-identical" taken literally, and a NaN (`~/metrics` carries them for 'not measured')
+    equal to itself."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_bits(v) for v in value)
+    if isinstance(value, float):
+        return struct.pack('<d', value)
+    return value
+
+
 # -- the state topics in a simulated run's bag ------------------------------------------------
 
 def test_a_simulated_bag_carries_the_state_topics_as_the_node_publishes_them(tmp_path):
@@ -244,7 +255,7 @@ def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
                                                      TARGET_RELATIVE)] + [CLOCK]
     for topic in compared:
         assert len(a[topic]) > 0, topic
-        assert a[topic] == b[topic], topic  # every stamp and every value, exactly
+        assert _bits(a[topic]) == _bits(b[topic]), topic  # every stamp and value, exactly
     assert len(a[resolved(WINCH_TENSION)]) == 70  # every command received is in the bag
     assert len(a[resolved(CHASER_WRENCH)]) == 47
     # the commands acted: the chaser moved sideways (y), which the mission never does
