@@ -4,8 +4,8 @@
 # and the chaser flies the detumble controller on the tether (docs/model.md, sections 10-12;
 # docs/gnc.md). 180 s: deployment, wrap, closing (about 5.5 s) and the detumbling (at most half
 # the initial rate by 50-60 s; below 10 % by 140-175 s in half the seeds, docs/model.md section
-# 12); the node at 1.25x real time, so the demo (`tethernet mission`) flies it in about
-# 2.5 min. `--set solver.duration_s=20` for the capture alone.
+# 12); the node at 2x real time, so the demo (`tethernet mission`) flies it in 90 s of wall
+# time. `--set solver.duration_s=20` for the capture alone.
 # ROS 2 params-file layout: the CLI reads it, the capture node takes it with --params-file.
 # Every key, its unit and allowed range: docs/config.md.
 tethernet_capture:
@@ -145,7 +145,7 @@ tethernet_capture:
       rate_noise_rad_s: 0.002
       rate_bias_rad_s: 0.001
     node:
-      real_time_factor: 1.25
+      real_time_factor: 2.0
       step_rate_hz: 100.0
       markers_rate_hz: 30.0
       blocks_rate_hz: 100.0

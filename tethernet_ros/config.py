@@ -288,7 +288,7 @@ class SensorsConfig:
 class NodeConfig:
     """The capture node's timing and publishing (applied at once; the CLI ignores them)."""
 
-    real_time_factor: float = spec(1.25, 0.0, 100.0, 'simulated seconds per wall second; '
+    real_time_factor: float = spec(2.0, 0.0, 100.0, 'simulated seconds per wall second; '
                                    '0 = as fast as possible')
     step_rate_hz: float = spec(100.0, 1.0, 1000.0, 'timer rate of the stepping loop')
     markers_rate_hz: float = spec(30.0, 0.1, 200.0, 'rate of ~/net_markers')
