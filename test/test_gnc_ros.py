@@ -299,6 +299,11 @@ def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_count
         diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
         clock = c.subscribe(Clock, CLOCK)
         node.send_wrench('launcher', (1.0, 0.0, 0.0))  # before launch: refused
+        # a topic and a service are separate channels: the launch must wait until the node
+        # has taken that wrench, or under load the launch can overtake it
+        diag.wait_for(lambda m: next((d for d in reversed(m)
+                                      if int(_commands(d)['wrench_received']) >= 1), None),
+                      timeout=30.0)
         assert node.trigger(LAUNCH).success
         node.send_wrench('launcher', (math.nan, 0.0, 0.0))
         node.send_wrench('launcher', (0.0, 0.0, 0.0), (math.inf, 0.0, 0.0))
