@@ -430,23 +430,23 @@ class CaptureNode(Node):
         if self._due('diagnostics', n.diagnostics_rate_hz, now, force):
             self._emit(self.pub_diag, self._diagnostics(t))
 
+    def _publish_odometry(self, publisher, state, params, t: float, frame: str):
+        """One rigid body's odometry; its (frame, pose) for the live view's transforms."""
+        body = bodies.body_state(state, params)
+        self._emit_serialised(publisher, bodies.odometry(body, t, frame), ros_messages.ODOMETRY)
+        return frame, body.pose
+
     def _publish_state(self, t: float) -> None:
         """The target's and the chaser's odometry, the lines' states, the live transforms."""
         run, s = self.run, self.run.solver
         frames = []
         if s.target is not None:
-            target = bodies.body_state(s.tstate, s.tparams)
-            self._emit_serialised(self.pub_target_odom,
-                                  bodies.odometry(target, t, names.TARGET_FRAME),
-                                  ros_messages.ODOMETRY)
-            frames.append((names.TARGET_FRAME, target.pose))
+            frames.append(self._publish_odometry(self.pub_target_odom, s.tstate, s.tparams, t,
+                                                 names.TARGET_FRAME))
         rig = s.rig
         if rig.tether is not None:
-            chaser = bodies.body_state(rig.chaser, rig.chaser_params)
-            self._emit_serialised(self.pub_chaser_odom,
-                                  bodies.odometry(chaser, t, names.CHASER_FRAME),
-                                  ros_messages.ODOMETRY)
-            frames.append((names.CHASER_FRAME, chaser.pose))
+            frames.append(self._publish_odometry(self.pub_chaser_odom, rig.chaser,
+                                                 rig.chaser_params, t, names.CHASER_FRAME))
             tether = run.tether_state()
             self._emit_serialised(self.pub_tether, bodies.tether_state(
                 t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n']),
