@@ -206,6 +206,8 @@ def test_lockstep_publishes_state_when_stepped_and_answers_when_done(lockstep):
 def test_commands_are_checked_counted_and_time_out(lockstep):
     c = lockstep.client
     diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
+    # a run of its own (the counters start at zero), whatever ran on the node before
+    assert lockstep.trigger(RESET).success and lockstep.trigger(LAUNCH).success
     assert lockstep.client.set_parameter('node.step_periods', 60).successful  # 0.6 s > 0.5
     lockstep.send_wrench('launcher', (1.0, math.nan, 0.0))
     lockstep.send_wrench('world', (1.0, 0.0, 0.0))
