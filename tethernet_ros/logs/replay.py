@@ -108,9 +108,10 @@ def send(rec: rr.RecordingStream, data: LogData) -> None:
 
 
 def replay(path: Path, *, save: Path | None = None, spawn: bool = False,
-           serve: bool = False, port: int = 9876) -> Path | None:
-    """Convert `path`; write `save` (.rrd), and/or show it in a viewer."""
-    data = load(path)
+           serve: bool = False, port: int = 9876, data: LogData | None = None) -> Path | None:
+    """Convert `path`; write `save` (.rrd), and/or show it in a viewer. `data`: the log
+    already read (`load(path)`), not read again."""
+    data = load(path) if data is None else data
     rec = rr.RecordingStream(APP_ID, recording_id=Path(path).stem)
     if save is not None:
         save.parent.mkdir(parents=True, exist_ok=True)

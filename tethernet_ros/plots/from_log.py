@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from tethernet_ros.capture.outcome import rotations
-from tethernet_ros.logs.reader import load
+from tethernet_ros.logs.reader import LogData, load
 from tethernet_ros.logs.tools import read_metadata
 from tethernet_ros.logs.writer import METADATA_RESULT
 from tethernet_ros.plots.figures import (
@@ -29,9 +29,10 @@ def _rotation(xyzw) -> np.ndarray:
     return rotations(np.array([[w, x, y, z]]))[0]
 
 
-def plot_log(path: Path, out: Path) -> list[Path]:
-    """The panels and snapshots of the run log at `path`, written under `out`."""
-    data = load(path)
+def plot_log(path: Path, out: Path, data: LogData | None = None) -> list[Path]:
+    """The panels and snapshots of the run log at `path`, written under `out`. `data`: the
+    log already read (`load(path)`), not read again."""
+    data = load(path) if data is None else data
     meta = read_metadata(path)
     result = json.loads(meta[METADATA_RESULT]['json']) if METADATA_RESULT in meta else {}
     outcome = result.get('outcome')

@@ -126,9 +126,9 @@ def run_mission(config: Path, overrides: list[str], out: Path) -> dict:
     if not new:
         raise MissionError(f'capture_node wrote no log in {logs}')
     log = new[-1]
-    rrd = replay(log, save=out / 'mission.rrd')
-    pngs = plot_log(log, out)
     data = load(log)
+    rrd = replay(log, save=out / 'mission.rrd', data=data)
+    pngs = plot_log(log, out, data)
     nominal = cfg.net.length_m * cfg.net.width_m
     indices = deployment_indices(data.metric_t, data.metrics, nominal)
     report = info(log)
