@@ -6,8 +6,10 @@
   time per wall second). The node serialises each message once and publishes the bytes, so
   the added cost is the MCAP write (chunking, zstd compression, indexing); building and
   serialising the messages, which publishing needs anyway, is reported beside it;
-- bytes per simulated second of the logged default mission (20 s);
-- the time `tethernet replay` takes to convert that run to .rrd.
+- bytes per simulated second of the logged default mission;
+- the time its log takes to read (beside mcap-ros2-support's generic decoder on the same
+  messages, in the same run), and then to convert to .rrd (`tethernet replay`) and to plot
+  (`tethernet plot`), the log read once as the mission does.
 """
 from __future__ import annotations
 
@@ -17,14 +19,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 
 from tethernet_ros.capture.simulation import simulate
 from tethernet_ros.config import load_config
+from tethernet_ros.logs.reader import BLOCK_POSES, BLOCK_STATE, DIAGNOSTICS, MARKERS, METRICS, load
 from tethernet_ros.logs.replay import replay
 from tethernet_ros.logs.writer import RunLog
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver
+from tethernet_ros.plots.from_log import plot_log
 from tethernet_ros.ros import messages as ros_messages
 from tethernet_ros.ros.export import write_run
 
@@ -84,15 +90,30 @@ def _blocks(blocks) -> list[tuple[str, str, bytes]]:
 
 
 def replay_row(tmp: Path) -> dict:
+    """The default mission's log read, replayed to .rrd and plotted; the read beside the
+    same topics decoded by mcap-ros2-support's generic decoder (what the reader used before
+    logs/decode.py), in the same run."""
     result = simulate(load_config(MISSION))
     log = write_run(result, tmp / 'mission.mcap')
     t0 = time.perf_counter()
-    replay(log.path, save=tmp / 'mission.rrd')
-    wall = time.perf_counter() - t0
+    data = load(log.path)
+    t1 = time.perf_counter()
+    replay(log.path, save=tmp / 'mission.rrd', data=data)
+    t2 = time.perf_counter()
+    plot_log(log.path, tmp / 'plots', data)
+    t3 = time.perf_counter()
+    generic = DecoderFactory()
+    with open(log.path, 'rb') as fh:
+        for schema, channel, message in make_reader(fh).iter_messages(
+                topics=[MARKERS, BLOCK_STATE, BLOCK_POSES, METRICS, DIAGNOSTICS]):
+            generic.decoder_for(channel.message_encoding, schema)(message.data)
+    generic_s = time.perf_counter() - t3
     return {'sim_s': float(result.time_s[-1]), 'messages': sum(log.counts.values()),
             'mcap_bytes': log.path.stat().st_size,
             'bytes_per_sim_s': log.path.stat().st_size / float(result.time_s[-1]),
-            'replay_wall_s': wall, 'rrd_bytes': (tmp / 'mission.rrd').stat().st_size}
+            'read_wall_s': t1 - t0, 'generic_decoder_read_wall_s': generic_s,
+            'read_speedup': generic_s / (t1 - t0), 'replay_wall_s': t2 - t1,
+            'plot_wall_s': t3 - t2, 'rrd_bytes': (tmp / 'mission.rrd').stat().st_size}
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 from their CDR bytes into numpy arrays.
 
 A generic decoder builds one Python object per vertex and colour: for the net's markers that
-was 95 % of the time a replay or a plot took to read a bag. Here each sequence of floats is one
+was most of the time a replay or a plot took to read a bag. Here each sequence of floats is one
 `np.frombuffer`. Every field of each message is read, so any of them in little-endian CDR
 decodes, whoever wrote it (`test/test_log_decode.py` compares the results with
 mcap-ros2-support's decoder on a node's bag and on messages rclpy serialised).
