@@ -91,22 +91,49 @@ tethernet_capture:
       brake_force_n: 0.5
       tension_limit_n: 30.0
       tension_setpoint_n: 10.0
-      winch_speed_mps: 0.3
+      winch_speed_mps: 3.0
       min_length_m: 20.0
+      setpoint_min_n: 1.0
     chaser:
       mass_kg: 500.0
       size_m: 1.5
       recoil: true
+      max_force_n: 40.0
+      max_torque_nm: 10.0
+      safe_distance_m: 20.0
     towing:
       delay_s: 2.0
       ramp_s: 2.0
       force_n: 10.0
+    detumble:
+      enabled: true
+      done_rate_deg_s: 0.0
+      mean_tension_n: 15.5
+      tension_swing_n: 14.0
+      swing_speed_mps: 0.02
+      hold_gain_per_s2: 0.01
+      hold_damping_per_s: 0.15
+      attitude_gain_per_s2: 0.05
+      attitude_damping_per_s: 0.5
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0
     run:
       seed: 0
       ensemble: 1
+    sensors:
+      enabled: false
+      rate_hz: 10.0
+      latency_s: 0.1
+      seed: 0
+      position_noise_m: 0.05
+      position_bias_m: 0.02
+      attitude_noise_rad: 0.01
+      attitude_bias_rad: 0.005
+      velocity_noise_mps: 0.01
+      velocity_bias_mps: 0.0
+      rate_noise_rad_s: 0.002
+      rate_bias_rad_s: 0.001
     node:
       real_time_factor: 1.0
       step_rate_hz: 100.0
@@ -115,6 +142,11 @@ tethernet_capture:
       metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0
+      state_rate_hz: 100.0
+      lockstep: false
+      step_periods: 1
+      command_timeout_s: 0.5
+      command_fallback: builtin
     log:
       enabled: true
       directory: runs
