@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -113,7 +114,7 @@ def main(argv=None) -> int:
                   f"closest {row['closest_approach_m']:.1f} m, peak T "
                   f"{row['tether_peak_tension_n']:.1f} N", file=sys.stderr, flush=True)
     doc = {'duration_s': args.duration, 'seeds': args.seeds, 'overrides': args.set,
-           'note': 'taken on a shared, loaded 2-core machine; wall_s is for scale only',
+           'load_average_1_min_at_end': os.getloadavg()[0],  # wall_s is for scale only
            'wall_s': time.perf_counter() - start,
            'cases': {c: summary([r for r in rows if r['case'] == c]) for c in cases},
            'runs': rows}
