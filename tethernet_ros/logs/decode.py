@@ -76,7 +76,7 @@ class _Cursor:
 
     def octets(self) -> None:
         """A uint8[] (skipped)."""
-        n = self.u32()  # before the +=, which would read the position before the length
+        n = self.u32()  # apart: `self.pos += self.u32()` would add to the position before it
         self.pos += n
 
     def floats(self, dtype: str, count: int) -> np.ndarray:
