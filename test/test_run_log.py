@@ -441,6 +441,7 @@ def test_mission_runs_end_to_end(tmp_path):
                               capture_output=True, text=True, timeout=600,
                               env={**os.environ, 'ROS_DOMAIN_ID': str(domain)})
     assert proc.returncode == 0, proc.stderr + proc.stdout
+    assert '2.5/2.5 sim-s, done' in proc.stderr  # the progress bar, to the run's end
     report = json.loads(proc.stdout)
     assert report['outcome']['result'] == 'captured'
     # the net opens past the shape-preserving threshold, 80 % of its nominal 16 m x 8 m

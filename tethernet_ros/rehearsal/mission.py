@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from tethernet_ros import interface as names
@@ -27,7 +28,11 @@ class MissionError(TethernetError):
     """The mission could not be run to its end."""
 
 
-def _wait_for_end(domain_id: int, timeout_s: float) -> str:
+Progress = Callable[[float, str], None]
+"""Told the simulated time (s) and what is happening: the run's state, then each stage after it."""
+
+
+def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -43,6 +48,7 @@ def _wait_for_end(domain_id: int, timeout_s: float) -> str:
     def on_diag(msg):
         values = {kv.key: kv.value for kv in msg.status[0].values}
         state['state'] = msg.status[0].message
+        progress(float(values.get('sim_time_s', 0.0)), state['state'])
         if values.get('finished') == 'True' or msg.status[0].message == 'diverged':
             done.set()
 
@@ -82,7 +88,8 @@ def _bags(logs: Path) -> set[Path]:
     return {p for p in logs.glob('tethernet_*') if p.is_dir()} if logs.exists() else set()
 
 
-def run_mission(config: Path, overrides: list[str], out: Path) -> dict:
+def run_mission(config: Path, overrides: list[str], out: Path,
+                progress: Progress = lambda t, what: None) -> dict:
     """Fly the mission of `config` + `overrides` through capture_node; report."""
     cfg = load_config(config, overrides)
     ros_env.check(os.environ)
@@ -113,7 +120,7 @@ def run_mission(config: Path, overrides: list[str], out: Path) -> dict:
     try:
         rtf = cfg.node.real_time_factor
         budget = cfg.solver.duration_s / rtf * 3 + 120 if rtf > 0 else 600.0
-        state = _wait_for_end(domain, budget)
+        state = _wait_for_end(domain, budget, progress)
     finally:
         node.send_signal(signal.SIGINT)
         try:
@@ -125,9 +132,12 @@ def run_mission(config: Path, overrides: list[str], out: Path) -> dict:
     new = sorted(_bags(logs) - before)
     if not new:
         raise MissionError(f'capture_node wrote no log in {logs}')
-    log = new[-1]
+    log, end_s = new[-1], cfg.solver.duration_s
+    progress(end_s, 'reading the log')
     data = load(log)
+    progress(end_s, 'writing mission.rrd')
     rrd = replay(log, save=out / 'mission.rrd', data=data)
+    progress(end_s, 'drawing the plots')
     pngs = plot_log(log, out, data)
     nominal = cfg.net.length_m * cfg.net.width_m
     indices = deployment_indices(data.metric_t, data.metrics, nominal)
