@@ -66,6 +66,22 @@ def _resistance(net, e, growth):
 
 
 @njit(cache=True, boundscheck=False, inline='always')
+def _chord(x, i, j):
+    """The vector (m) from node i to node j."""
+    return x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def _taut(stiffness, damping, rest_length, length, rate):
+    """Tension (N) of a taut element, `length` (m) lengthening at `rate` (m/s):
+    k (l - l0) + c dl/dt, clipped at zero: tethers never push (eq. 1-2)."""
+    t = stiffness * (length - rest_length) + damping * rate
+    if t < 0.0:
+        t = 0.0
+    return t
+
+
+@njit(cache=True, boundscheck=False, inline='always')
 def _pull(force, i, j, t, inv, dx, dy, dz):
     """Add tension t (N) along the chord (dx, dy, dz) of length 1 / inv: +node i, -node j."""
     s = t * inv
@@ -112,9 +128,7 @@ def truss_forces(net, state):
         for e in range(elem_i.shape[0]):
             i = elem_i[e]
             j = elem_j[e]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
+            dx, dy, dz = _chord(x, i, j)
             length_sq = dx * dx + dy * dy + dz * dz
             l0 = rest_length[e]
             t = 0.0
@@ -123,10 +137,8 @@ def truss_forces(net, state):
                 folded[e] = False  # pulled out
                 length = math.sqrt(length_sq)
                 inv = 1.0 / length
-                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
-                    x, v, i, j, dx, dy, dz, inv)
-                if t < 0.0:
-                    t = 0.0
+                t = _taut(stiffness[e], damping[e], l0, length,
+                          _element_rate(x, v, i, j, dx, dy, dz, inv))
             elif folded[e] and length_sq > 1e-24:
                 inv = 1.0 / math.sqrt(length_sq)
                 t = _resistance(net, e, _element_rate(x, v, i, j, dx, dy, dz, inv))
@@ -138,19 +150,15 @@ def truss_forces(net, state):
         for e in range(elem_i.shape[0]):
             i = elem_i[e]
             j = elem_j[e]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
+            dx, dy, dz = _chord(x, i, j)
             length_sq = dx * dx + dy * dy + dz * dz
             l0 = rest_length[e]
             t = 0.0
             if length_sq > l0 * l0:
                 length = math.sqrt(length_sq)
                 inv = 1.0 / length
-                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
-                    x, v, i, j, dx, dy, dz, inv)
-                if t < 0.0:
-                    t = 0.0
+                t = _taut(stiffness[e], damping[e], l0, length,
+                          _element_rate(x, v, i, j, dx, dy, dz, inv))
                 if t > 0.0:
                     _pull(force, i, j, t, inv, dx, dy, dz)
             tension[e] = t
@@ -162,9 +170,7 @@ def truss_forces(net, state):
         for e in range(first, last + 1):
             i = elem_i[e]
             j = elem_j[e]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
+            dx, dy, dz = _chord(x, i, j)
             length_sq = dx * dx + dy * dy + dz * dz
             l0 = rest_length[e]
             t = 0.0
@@ -172,10 +178,8 @@ def truss_forces(net, state):
                 length = math.sqrt(length_sq)
                 path += length
                 inv = 1.0 / length
-                t = stiffness[e] * (length - l0) + damping[e] * _element_rate(
-                    x, v, i, j, dx, dy, dz, inv)
-                if t < 0.0:
-                    t = 0.0
+                t = _taut(stiffness[e], damping[e], l0, length,
+                          _element_rate(x, v, i, j, dx, dy, dz, inv))
                 if t > 0.0:
                     _pull(force, i, j, t, inv, dx, dy, dz)
             elif unfolding:
@@ -192,9 +196,7 @@ def truss_forces(net, state):
         else:
             i = elem_i[first]
             j = elem_j[last]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
+            dx, dy, dz = _chord(x, i, j)
             length_sq = dx * dx + dy * dy + dz * dz
             if length_sq > 1e-24:
                 resistance = _resistance(net, first, _element_rate(
@@ -205,9 +207,7 @@ def truss_forces(net, state):
                 if resistance > 0.0:
                     i = elem_i[e]
                     j = elem_j[e]
-                    dx = x[j, 0] - x[i, 0]
-                    dy = x[j, 1] - x[i, 1]
-                    dz = x[j, 2] - x[i, 2]
+                    dx, dy, dz = _chord(x, i, j)
                     _pull(force, i, j, resistance, 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz),
                           dx, dy, dz)
 
