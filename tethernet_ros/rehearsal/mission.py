@@ -32,7 +32,8 @@ Progress = Callable[[float, str], None]
 """Told the simulated time (s) and what is happening: the run's state, then each stage after it."""
 
 
-def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> str:
+def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> tuple[str, float]:
+    """The run's last state and simulated time (s), once the node reports it ended."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -48,7 +49,8 @@ def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> str:
     def on_diag(msg):
         values = {kv.key: kv.value for kv in msg.status[0].values}
         state['state'] = msg.status[0].message
-        progress(float(values.get('sim_time_s', 0.0)), state['state'])
+        state['time_s'] = float(values.get('sim_time_s', 0.0))
+        progress(state['time_s'], state['state'])
         if values.get('finished') == 'True' or msg.status[0].message == 'diverged':
             done.set()
 
@@ -68,7 +70,7 @@ def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> str:
             raise MissionError(f'launch refused: {future.result().message}')
         if not done.wait(timeout_s):
             raise MissionError(f'the run did not end within {timeout_s:.0f} s')
-        return state.get('state', '?')
+        return state.get('state', '?'), state.get('time_s', 0.0)
     finally:
         executor.shutdown()
         spin.join(10.0)
@@ -120,7 +122,7 @@ def run_mission(config: Path, overrides: list[str], out: Path,
     try:
         rtf = cfg.node.real_time_factor
         budget = cfg.solver.duration_s / rtf * 3 + 120 if rtf > 0 else 600.0
-        state = _wait_for_end(domain, budget, progress)
+        state, end_s = _wait_for_end(domain, budget, progress)
     finally:
         node.send_signal(signal.SIGINT)
         try:
@@ -132,7 +134,7 @@ def run_mission(config: Path, overrides: list[str], out: Path,
     new = sorted(_bags(logs) - before)
     if not new:
         raise MissionError(f'capture_node wrote no log in {logs}')
-    log, end_s = new[-1], cfg.solver.duration_s
+    log = new[-1]
     progress(end_s, 'reading the log')
     data = load(log)
     progress(end_s, 'writing mission.rrd')
