@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import rclpy
@@ -23,6 +24,12 @@ EXE = Path(sys.executable).parent / 'capture_node'
 # cache first): a failure deadline, not a measurement. 30 s did not hold at a load average of
 # 20 on 2 cores with a numba compile beside it (measured in the loaded suite runs)
 NODE_START_S = 120.0
+# Fast DDS sends a service's response only once the server has matched the client's response
+# reader, and waits 100 ms for that (rmw_fastrtps #390): on a loaded machine the first
+# response to a new client can be dropped (seen once: a reset unanswered for 120 s). Requests
+# that are safe to repeat are sent again when unanswered for this long; clients are kept.
+RESEND_S = 5.0
+IDEMPOTENT = ('reset', 'pause', 'set_parameters', 'list_parameters')
 _domains = itertools.count()
 
 
@@ -97,6 +104,12 @@ class Collector:
         return self.wait_for(lambda m: m[-1] if m else None, timeout)
 
 
+def _answered(future, timeout_s: float) -> bool:
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return done.wait(timeout_s)
+
+
 class Client:
     def __init__(self, domain_id: int):
         self.context = rclpy.Context()
@@ -106,6 +119,7 @@ class Client:
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+        self._clients = {}
 
     def _spin(self):
         try:
@@ -119,15 +133,22 @@ class Client:
         return collector
 
     def call(self, srv_type, name: str, request=None, timeout=15.0):
-        client = self.node.create_client(srv_type, name)
+        """The service's answer within `timeout` s; an IDEMPOTENT request is sent again every
+        RESEND_S until answered."""
+        client = self._clients.get((srv_type, name))
+        if client is None:
+            client = self._clients[(srv_type, name)] = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f'service {name} not available')
-        future = client.call_async(request or srv_type.Request())
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            raise TimeoutError(f'no answer from {name}')
-        return future.result()
+        request = request or srv_type.Request()
+        deadline = time.monotonic() + timeout
+        resend = name.rsplit('/', 1)[-1] in IDEMPOTENT
+        while (left := deadline - time.monotonic()) > 0:
+            future = client.call_async(request)
+            if _answered(future, min(left, RESEND_S) if resend else left):
+                return future.result()
+            client.remove_pending_request(future)
+        raise TimeoutError(f'no answer from {name} in {timeout} s')
 
     def set_parameter(self, name: str, value):
         if isinstance(value, bool):
