@@ -39,18 +39,22 @@ def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> tuple
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
+    from tethernet_ros.capture.run import IDLE
+
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node('tethernet_mission', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    done, state = threading.Event(), {}
+    launched, done, state = threading.Event(), threading.Event(), {}
 
     def on_diag(msg):
         values = {kv.key: kv.value for kv in msg.status[0].values}
         state['state'] = msg.status[0].message
         state['time_s'] = float(values.get('sim_time_s', 0.0))
         progress(state['time_s'], state['state'])
+        if state['state'] != IDLE:
+            launched.set()
         if values.get('finished') == 'True' or msg.status[0].message == 'diverged':
             done.set()
 
@@ -62,11 +66,12 @@ def _wait_for_end(domain_id: int, timeout_s: float, progress: Progress) -> tuple
         if not client.wait_for_service(timeout_sec=START_TIMEOUT_S):
             raise MissionError('capture_node did not come up')
         future = client.call_async(Trigger.Request())
-        answered = threading.Event()
-        future.add_done_callback(lambda _: answered.set())
-        if not answered.wait(START_TIMEOUT_S):
+        # the answer, or the run seen started: Fast DDS can drop a response to a client the
+        # node has not matched within 100 ms (a loaded machine)
+        future.add_done_callback(lambda _: launched.set())
+        if not launched.wait(START_TIMEOUT_S):
             raise MissionError('capture_node did not answer ~/launch')
-        if not future.result().success:
+        if future.done() and not future.result().success:
             raise MissionError(f'launch refused: {future.result().message}')
         if not done.wait(timeout_s):
             raise MissionError(f'the run did not end within {timeout_s:.0f} s')
