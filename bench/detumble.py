@@ -114,8 +114,8 @@ def main(argv=None) -> int:
                   f"closest {row['closest_approach_m']:.1f} m, peak T "
                   f"{row['tether_peak_tension_n']:.1f} N", file=sys.stderr, flush=True)
     doc = {'duration_s': args.duration, 'seeds': args.seeds, 'overrides': args.set,
-           'load_average_1_min_at_end': os.getloadavg()[0],  # wall_s is for scale only
-           'wall_s': time.perf_counter() - start,
+           'load_average_1_min_at_end': os.getloadavg()[0],
+           'wall_s': time.perf_counter() - start,  # for scale only: see the load beside it
            'cases': {c: summary([r for r in rows if r['case'] == c]) for c in cases},
            'runs': rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -374,13 +374,14 @@ def cmd_mission(args) -> int:
     output_dir(args.out, '--out')
     overrides = args.overrides + ([f'live.foxglove_port={args.foxglove}']
                                   if args.foxglove is not None else [])
-    duration_s = load_config(args.config, overrides).solver.duration_s
+    cfg = load_config(args.config, overrides)
+    duration_s = cfg.solver.duration_s
     with tqdm(total=duration_s, delay=1.0, file=sys.stderr, desc='mission', bar_format='{desc}: '
               '{percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim-s{postfix} [{elapsed}]') as bar:
         def progress(sim_time_s: float, what: str) -> None:
             bar.set_postfix_str(what, refresh=False)
             bar.update(min(sim_time_s, duration_s) - bar.n)
-        report = run_mission(args.config, overrides, args.out, progress)
+        report = run_mission(cfg, args.out, progress)
         bar.set_postfix_str('done')
     print(json.dumps(report) if args.json else _mission_text(report))
     return 0

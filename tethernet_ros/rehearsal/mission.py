@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from tethernet_ros import interface as names
-from tethernet_ros.config import dump_params_file, load_config
+from tethernet_ros.config import Config, dump_params_file
 from tethernet_ros.errors import TethernetError
 from tethernet_ros.rehearsal import ros_env
 
@@ -95,10 +95,8 @@ def _bags(logs: Path) -> set[Path]:
     return {p for p in logs.glob('tethernet_*') if p.is_dir()} if logs.exists() else set()
 
 
-def run_mission(config: Path, overrides: list[str], out: Path,
-                progress: Progress = lambda t, what: None) -> dict:
-    """Fly the mission of `config` + `overrides` through capture_node; report."""
-    cfg = load_config(config, overrides)
+def run_mission(cfg: Config, out: Path, progress: Progress = lambda t, what: None) -> dict:
+    """Fly the mission `cfg` through capture_node; report."""
     ros_env.check(os.environ)
     exe = Path(sys.executable).parent / 'capture_node'
     if not exe.exists():
