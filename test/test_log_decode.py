@@ -116,38 +116,55 @@ def bag(tmp_path_factory):
     return json.loads(proc.stdout)['mcap']['path']
 
 
+def _ns(stamp) -> int:
+    """A ROS time (builtin_interfaces/Time) in nanoseconds."""
+    return stamp.sec * 10**9 + stamp.nanosec
+
+
 def test_a_bag_decodes_as_mcap_ros2_decodes_it(bag):
+    """Message by message: every field a replay reads, and the stamps: the header's (the
+    replay's time axis) as mcap-ros2 reads it, and the log time the writer gave the message
+    (the same simulated time, logs/writer.py), to the nanosecond."""
     generic = DecoderFactory()
     counts = dict.fromkeys((MARKERS, POSES, BLOCK_STATE, METRICS, DIAGNOSTICS), 0)
     with open(bag, 'rb') as fh:
         for schema, channel, message in make_reader(fh).iter_messages(topics=list(counts)):
             counts[channel.topic] += 1
             ref = generic.decoder_for(channel.message_encoding, schema)(message.data)
+            where = (channel.topic, message.log_time)
             if channel.topic == MARKERS:
                 ours = decode.marker_array(message.data)
                 assert len(ours) == len(ref.markers)
                 for d, m in zip(ours, ref.markers, strict=True):
-                    assert (d.ns, d.id, d.type, d.frame_id) == (m.ns, m.id, m.type,
-                                                                m.header.frame_id)
+                    assert d.stamp == (m.header.stamp.sec, m.header.stamp.nanosec), where
+                    assert _ns(m.header.stamp) == message.log_time, where
+                    assert (d.ns, d.id, d.type, d.action, d.frame_id, d.text) == (
+                        m.ns, m.id, m.type, m.action, m.header.frame_id, m.text)
                     assert d.points.tolist() == [[p.x, p.y, p.z] for p in m.points]
                     assert d.colors.tolist() == [[c.r, c.g, c.b, c.a] for c in m.colors]
+                    assert d.color.tolist() == [m.color.r, m.color.g, m.color.b, m.color.a]
                     assert d.pose.tolist() == [m.pose.position.x, m.pose.position.y,
                                                m.pose.position.z, m.pose.orientation.x,
                                                m.pose.orientation.y, m.pose.orientation.z,
                                                m.pose.orientation.w]
                     assert d.scale.tolist() == [m.scale.x, m.scale.y, m.scale.z]
-            elif channel.topic == POSES:
-                _, ours = decode.pose_array(message.data)
+                continue
+            if channel.topic == POSES:
+                t, ours = decode.pose_array(message.data)
                 assert ours.tolist() == [[p.position.x, p.position.y, p.position.z,
                                           p.orientation.x, p.orientation.y,
                                           p.orientation.z, p.orientation.w]
                                          for p in ref.poses]
             elif channel.topic == DIAGNOSTICS:
-                _, ours = decode.diagnostic_values(message.data)
+                t, ours = decode.diagnostic_values(message.data)
                 assert ours == {kv.key: kv.value for kv in ref.status[0].values}
             else:
                 ours = decode.joint_state(message.data)
+                t = ours.time_s
                 assert ours.name == list(ref.name)
                 for field in ('position', 'velocity', 'effort'):
                     np.testing.assert_array_equal(getattr(ours, field), getattr(ref, field))
+            # the decoder's seconds are sec + 1e-9 nanosec: back to the nanosecond exactly
+            # (2.5 s in a double carries ~1e-15 s, far below the 0.5 ns rounding)
+            assert round(t * 1e9) == _ns(ref.header.stamp) == message.log_time, (where, t)
     assert min(counts.values()) > 0, counts  # every decoder compared
