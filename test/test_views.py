@@ -112,12 +112,19 @@ def test_the_bag_layout_names_only_what_a_bag_holds(bag_messages):
 
 def test_the_bag_layout_labels_each_metric_by_its_name(bag_messages):
     metrics = names.resolved(names.METRICS)
-    for cfg in _layout('foxglove_bag.json').values():
-        for p in cfg.get('paths', []):
-            m = re.fullmatch(re.escape(metrics) + r'\.position\[(\d+)\]', p['value'])
-            if m:
-                assert names.METRIC_NAMES[int(m.group(1))] == p['label']
-                assert bag_messages[metrics][0].name[int(m.group(1))] == p['label']
+    paths = [p for cfg in _layout('foxglove_bag.json').values() for p in cfg.get('paths', [])]
+    on_metrics = [p for p in paths if p['value'].startswith(metrics + '.')]
+    for p in on_metrics:
+        m = re.fullmatch(re.escape(metrics) + r'\.position\[(\d+)\]', p['value'])
+        assert m, p['value']  # a metric is read by its index in the JointState's position
+        assert names.METRIC_NAMES[int(m.group(1))] == p['label'], p
+        assert bag_messages[metrics][0].name[int(m.group(1))] == p['label'], p
+    # checked: every path labelled with a metric's name (counted from the labels, not the
+    # topic) was one of the paths read above, and there are some (11 today: the plots of
+    # deployment, tensions, target and outcome)
+    labelled = [p for p in paths if p['label'] in names.METRIC_NAMES]
+    assert labelled and labelled == on_metrics, (
+        f'{len(labelled)} paths labelled as metrics, {len(on_metrics)} read on {metrics}')
 
 
 def test_the_live_layout_names_only_the_live_views_channels():
