@@ -30,14 +30,30 @@ def _links():
             yield page, target
 
 
+def _link_openings(page: Path) -> int:
+    """How many `](` (the opening of a link's target) a page has outside its code fences,
+    counted line by line: not by LINK and FENCE, which it checks."""
+    count, fenced = 0, False
+    for line in page.read_text().splitlines():
+        if line.startswith('```'):
+            fenced = not fenced
+        elif not fenced:
+            count += line.count('](')
+    return count
+
+
 def test_the_readme_is_short():
     assert len((ROOT / 'README.md').read_text().splitlines()) <= 250
 
 
 def test_every_link_in_the_readme_and_docs_resolves():
-    checked = 0
+    # the pages read: the README and every Markdown page in docs/ (listed apart from PAGES)
+    assert PAGES[0] == ROOT / 'README.md' and [p.name for p in PAGES[1:]] == sorted(
+        f for f in os.listdir(ROOT / 'docs') if f.endswith('.md'))
+    checked = external = 0
     for page, target in _links():
         if re.match(r'[a-z]+://|mailto:', target):
+            external += 1
             continue  # no network here: external links are not followed
         path, _, anchor = target.partition('#')
         resolved = (page.parent / path).resolve() if path else page
@@ -45,7 +61,10 @@ def test_every_link_in_the_readme_and_docs_resolves():
         if anchor:
             assert anchor in _anchors(resolved), f'{page.name}: {target}: no such heading'
         checked += 1
-    assert checked > 40
+    # every link the pages have was checked or is external: as many as their `](` (a link
+    # LINK does not parse, e.g. one with a title, would go unchecked), and there are some
+    openings = sum(_link_openings(page) for page in PAGES)
+    assert checked and checked + external == openings, (checked, external, openings)
 
 
 def test_every_docs_page_is_linked_from_the_readme_and_the_docs_index():
