@@ -6,6 +6,7 @@ import pytest
 from tethernet_ros.capture.run import CaptureRun, RunStateError
 from tethernet_ros.config import load_config
 from tethernet_ros.errors import InputError
+from tethernet_ros.physics.model import N_BLOCKS
 
 MISSION = 'config/default.yaml'
 
@@ -113,6 +114,12 @@ def test_read_outs(run):
     assert tether['mode'] == 'brake' and tether['paid_out_m'] > 0
     assert tether['setpoint_n'] == run.cfg.tether.tension_setpoint_n
     assert tether['paid_out_rate_mps'] >= 0.0  # the brake only pays out
-    line = run.line_state()
-    assert line == {'tension_n': 0.0, 'rest_length_m': pytest.approx(line['rest_length_m']),
-                    'closed': False}
+    # before closing the line keeps its initial rest length, the flat deployed loop: the
+    # net's edge, 2 (16 + 8) m, and out to each winch block and back (10 blocks, 63.2 m);
+    # rel: a sum of 56 chords rounded
+    m = run.model
+    to_blocks_m = np.linalg.norm(m.x_ref[m.block_nodes] - m.x_ref[m.block_attach_nodes], axis=1)
+    assert len(to_blocks_m) == N_BLOCKS and run.cfg.closing.winch_blocks == 'all'
+    loop_m = 2 * (run.cfg.net.length_m + run.cfg.net.width_m) + 2 * to_blocks_m.sum()
+    assert run.line_state() == {'tension_n': 0.0, 'closed': False,
+                                'rest_length_m': pytest.approx(loop_m, rel=1e-12)}
