@@ -1,5 +1,5 @@
-"""The messages a replay reads (MarkerArray, PoseArray, JointState, DiagnosticArray), decoded
-from their CDR bytes into numpy arrays.
+"""The messages a replay reads (MarkerArray, PoseArray, JointState, Odometry, DiagnosticArray),
+decoded from their CDR bytes into numpy arrays.
 
 A generic decoder builds one Python object per vertex and colour: for the net's markers that
 was most of the time a replay or a plot took to read a bag. Here each sequence of floats is one
@@ -160,14 +160,35 @@ def joint_state(data: bytes) -> Joints:
     return _decode(data, read, 'JointState')
 
 
-def diagnostic_values(data: bytes) -> tuple[float, dict[str, str]]:
-    """diagnostic_msgs/DiagnosticArray: (stamp in s, the key-values of its first status)."""
+def odometry(data: bytes) -> tuple[float, np.ndarray, np.ndarray]:
+    """nav_msgs/Odometry: (stamp in s, (7,) pose: position xyz, orientation xyzw, (6,) twist:
+    linear, angular; covariances skipped)."""
+    def read(c: _Cursor):
+        (sec, nanosec), _ = c.header()
+        c.string()                          # child_frame_id
+        pose = c.floats('<f8', 7)
+        c.floats('<f8', 36)                 # pose covariance
+        twist = c.floats('<f8', 6)
+        c.floats('<f8', 36)                 # twist covariance
+        return sec + 1e-9 * nanosec, pose, twist
+    return _decode(data, read, 'Odometry')
+
+
+def diagnostic_statuses(data: bytes) -> tuple[float, list[tuple[str, str, dict[str, str]]]]:
+    """diagnostic_msgs/DiagnosticArray: (stamp in s, [(name, message, key-values)] of every
+    status, in order)."""
     def read(c: _Cursor):
         (sec, nanosec), _ = c.header()
         statuses = []
         for _ in range(c.u32()):
             c.pos += 1  # level (a byte)
-            c.string(), c.string(), c.string()  # name, message, hardware_id
-            statuses.append({c.string(): c.string() for _ in range(c.u32())})
-        return sec + 1e-9 * nanosec, statuses[0] if statuses else {}
+            name, message, _ = c.string(), c.string(), c.string()  # hardware_id last
+            statuses.append((name, message, {c.string(): c.string() for _ in range(c.u32())}))
+        return sec + 1e-9 * nanosec, statuses
     return _decode(data, read, 'DiagnosticArray')
+
+
+def diagnostic_values(data: bytes) -> tuple[float, dict[str, str]]:
+    """diagnostic_msgs/DiagnosticArray: (stamp in s, the key-values of its first status)."""
+    t, statuses = diagnostic_statuses(data)
+    return t, statuses[0][2] if statuses else {}

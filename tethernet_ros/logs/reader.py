@@ -2,6 +2,7 @@
 input of replay and plots."""
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,10 +15,16 @@ from tethernet_ros import interface as ifc
 from tethernet_ros.config import Config
 from tethernet_ros.logs import decode
 from tethernet_ros.logs.bag import LogError, resolve
-from tethernet_ros.logs.tools import logged_config
+from tethernet_ros.logs.tools import logged_config, read_metadata
+from tethernet_ros.logs.writer import METADATA_RESULT
 
 MARKERS, BLOCK_STATE, BLOCK_POSES, METRICS, DIAGNOSTICS = (ifc.resolved(n) for n in (
     ifc.NET_MARKERS, ifc.BLOCK_STATE, ifc.BLOCK_POSES, ifc.METRICS, ifc.DIAGNOSTICS))
+TARGET_ODOM, CHASER_ODOM, TETHER_STATE = (ifc.resolved(n) for n in (
+    ifc.TARGET_ODOM, ifc.CHASER_ODOM, ifc.TETHER_STATE))
+# the numbers kept of /diagnostics' first status (the solver's); of the others (the node's
+# commands: received, rejected, clipped, timed out; not in `simulate --mcap` bags) every key
+SOLVER_NUMBERS = ('energy_j', 'real_time_factor_achieved', 'step_time_ms')
 
 
 @dataclass
@@ -41,6 +48,21 @@ class LogData:
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
     diag_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    diag_state: list[str] = field(default_factory=list)            # the run's state
+    # the bodies' odometry: pose (k, 7) position xyz, orientation xyzw (body to launcher);
+    # twist (k, 6) linear, angular, in the body's own frame
+    target_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    target_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    target_twist: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    chaser_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    chaser_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    chaser_twist: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    # the main tether (~/tether/state): paid-out length (m), its rate (m/s), tension (N)
+    tether_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tether_paid_out_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tether_rate_mps: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tether_tension_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    outcome: dict | None = None  # the `tethernet_result` metadata record (None: not closed)
 
 
 def load(path: Path) -> LogData:
@@ -49,7 +71,8 @@ def load(path: Path) -> LogData:
     cfg = logged_config(path)
     decoders = {MARKERS: decode.marker_array, BLOCK_POSES: decode.pose_array,
                 BLOCK_STATE: decode.joint_state, METRICS: decode.joint_state,
-                DIAGNOSTICS: decode.diagnostic_values}
+                DIAGNOSTICS: decode.diagnostic_statuses, TARGET_ODOM: decode.odometry,
+                CHASER_ODOM: decode.odometry, TETHER_STATE: decode.joint_state}
     raw = defaultdict(list)
     try:
         with open(path, 'rb') as fh:
@@ -58,6 +81,9 @@ def load(path: Path) -> LogData:
     except (McapError, OSError, ValueError, EOFError) as exc:
         raise LogError(f'{path}: cannot read ({exc}); try `tethernet log recover`') from None
     data = LogData(config=cfg)
+    meta = read_metadata(path)
+    if METADATA_RESULT in meta:
+        data.outcome = json.loads(meta[METADATA_RESULT]['json']).get('outcome')
     data.marker_t = np.array([markers[0].time_s for markers in raw[MARKERS]])
     for markers in raw[MARKERS]:
         by = {(m.ns, m.id): m for m in markers}
@@ -87,8 +113,23 @@ def load(path: Path) -> LogData:
         data.metrics = {n: values[:, k] for k, n in enumerate(metrics[0].name)}
     if diags := raw[DIAGNOSTICS]:
         data.diag_t = np.array([t for t, _ in diags])
-        for key in ('energy_j', 'real_time_factor_achieved', 'step_time_ms'):
-            data.diagnostics[key] = np.array([_number(values.get(key)) for _, values in diags])
+        # every status's values (the node's solver status, then its commands' counts)
+        merged = [{k: v for _, _, values in statuses for k, v in values.items()}
+                  for _, statuses in diags]
+        others = {k for _, statuses in diags for _, _, v in statuses[1:] for k in v}
+        for key in (*SOLVER_NUMBERS, *sorted(others)):
+            data.diagnostics[key] = np.array([_number(values.get(key)) for values in merged])
+        data.diag_state = [statuses[0][1] if statuses else '' for _, statuses in diags]
+    for topic, prefix in ((TARGET_ODOM, 'target'), (CHASER_ODOM, 'chaser')):
+        if odom := raw[topic]:
+            setattr(data, f'{prefix}_t', np.array([t for t, _, _ in odom]))
+            setattr(data, f'{prefix}_pose', np.array([p for _, p, _ in odom]))
+            setattr(data, f'{prefix}_twist', np.array([w for _, _, w in odom]))
+    if tether := raw[TETHER_STATE]:
+        data.tether_t = np.array([m.time_s for m in tether])
+        data.tether_paid_out_m, data.tether_rate_mps, data.tether_tension_n = (
+            np.array([getattr(m, f)[0] for m in tether])
+            for f in ('position', 'velocity', 'effort'))
     return data
 
 
