@@ -418,7 +418,8 @@ def test_plot_writes_the_figures(cli_log, tmp_path, inside, drawn, capsys):
     bag, summary = cli_log
     assert main(['plot', str(_mcap(bag) if inside else bag), '--out', str(tmp_path)]) == 0
     capsys.readouterr()
-    assert set(drawn) == {'fig15_deployment.png', 'fig14_snapshots.png', 'fig1_sequence.png'}
+    assert set(drawn) == {'fig15_deployment.png', 'fig14_snapshots.png', 'fig1_sequence.png',
+                          'post_capture.png'}  # a chaser: the post-capture figure
     assert all((tmp_path / name).is_file() for name in drawn)
     logged = _read_all(_mcap(bag))[METRICS]
     t = np.array([stamp for stamp, _ in logged]) / 1e9

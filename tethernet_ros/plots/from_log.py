@@ -1,5 +1,6 @@
 """`tethernet plot`: the Fig. 15 panels, the Fig. 14 snapshots and (with a target) the
-Fig. 1-style capture sequence of a run log, as PNG."""
+Fig. 1-style capture sequence of a run log, and (with a chaser) the post-capture figure, as
+PNG."""
 from __future__ import annotations
 
 import json
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from tethernet_ros.capture.outcome import rotations
+from tethernet_ros.logs.post_capture import post_capture
 from tethernet_ros.logs.reader import LogData, load
 from tethernet_ros.logs.tools import read_metadata
 from tethernet_ros.logs.writer import METADATA_RESULT
@@ -22,6 +24,7 @@ from tethernet_ros.plots.figures import (
     snapshot_times,
     snapshots,
 )
+from tethernet_ros.plots.post_capture import post_capture_figure
 
 
 def _rotation(xyzw) -> np.ndarray:
@@ -55,4 +58,7 @@ def plot_log(path: Path, out: Path, data: LogData | None = None) -> list[Path]:
         times = sequence_times(float(data.marker_t[-1]), outcome, data.config)
         written.append(sequence([frame(t) for t, _ in times], [label for _, label in times],
                                 title, out / 'fig1_sequence.png'))
+    post = post_capture(data)
+    if post.present:
+        written.append(post_capture_figure(post, outcome, out / 'post_capture.png'))
     return written
