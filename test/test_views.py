@@ -1,12 +1,14 @@
 """The ready-made views (config/capture.rviz, config/foxglove_*.json): each parses, is
 installed under share/, and names only topics and fields that exist: the bag layout's
-message paths are evaluated on the messages of a real bag, the live layout's against the
-live view's channels and the names the node sends on them."""
+message paths (and the fields its user script reads) are evaluated on the messages of a
+real capture_node bag with commands in it, and of a `tethernet simulate` bag; the live
+layout's against the live view's channels and the names the node sends on them."""
 import ast
 import json
 import re
 import subprocess
 import sys
+import time
 from collections import defaultdict
 
 import pytest
@@ -46,13 +48,36 @@ def _message_paths(panels):
         kind = panel_id.split('!')[0]
         if kind == '3D':
             paths.update({topic: panel_id for topic in cfg['topics']})
-            assert cfg['followTf'] == names.FRAME_ID
+            assert cfg['followTf'] in (names.FRAME_ID, names.TARGET_FRAME), panel_id
         elif kind in ('Plot', 'StateTransitions'):
             assert cfg['paths'], panel_id
             paths.update({p['value']: panel_id for p in cfg['paths']})
         else:
             raise AssertionError(f'{panel_id}: a panel type this test does not check')
     return paths
+
+
+def _followers(panels) -> dict:
+    """The 3-D panels that follow the target: panel id -> config (one at least)."""
+    out = {i: cfg for i, cfg in panels.items() if i.startswith('3D!')
+           and cfg['followTf'] == names.TARGET_FRAME}
+    assert out, 'no 3-D panel follows the target'
+    for cfg in out.values():
+        assert cfg['followMode'] in ('follow-position', 'follow-pose')
+    return out
+
+
+def _user_scripts(name) -> dict:
+    """The layout's user scripts: output topic -> (input topics, the `event.message` field
+    paths the script reads, e.g. `.pose.pose.position`)."""
+    out = {}
+    for script in json.loads((CONFIG_DIR / name).read_text())['userNodes'].values():
+        code = script['sourceCode']
+        inputs = re.search(r'export const inputs = \[([^\]]*)\]', code).group(1)
+        output = re.search(r'export const output = "(/studio_script/[^"]+)"', code).group(1)
+        out[output] = (re.findall(r'"([^"]+)"', inputs),
+                       re.findall(r'event\.message((?:\.\w+)+)', code))
+    return out
 
 
 _STEP = re.compile(r'\.(\w+)|\[(\d+)\]|\[:\]\{(\w+)=="([^"]*)"\}')
@@ -87,6 +112,16 @@ def _evaluate(path, messages):
     return out, len(messages[topic])
 
 
+def _decoded(mcap_path) -> dict:
+    """Topic -> its decoded messages, in the bag's order."""
+    out = defaultdict(list)
+    with open(mcap_path, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, _, decoded in reader.iter_decoded_messages():
+            out[channel.topic].append(decoded)
+    return out
+
+
 @pytest.fixture(scope='module')
 def bag_messages(tmp_path_factory):
     bag = tmp_path_factory.mktemp('views') / 'run'
@@ -94,20 +129,97 @@ def bag_messages(tmp_path_factory):
                            str(bag), '--set', 'solver.duration_s=2.5'],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    out = defaultdict(list)
-    with open(bag / 'run_0.mcap', 'rb') as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, channel, _, decoded in reader.iter_decoded_messages():
-            out[channel.topic].append(decoded)
-    return out
+    return _decoded(bag / 'run_0.mcap')
 
 
-def test_the_bag_layout_names_only_what_a_bag_holds(bag_messages):
-    paths = _message_paths(_layout('foxglove_bag.json'))
-    assert {t for t in paths if '.' not in t} <= set(NODE_TOPICS)  # the 3-D topics
-    for path in paths:
-        values, count = _evaluate(path, bag_messages)
+@pytest.fixture(scope='module')
+def node_bag(tmp_path_factory):
+    """The run log of a real capture_node (lockstep: a launch and three steps) to which a
+    GNC sent a wrench above chaser.max_force_n and a winch setpoint below its range (both
+    clipped, test_gnc_ros.py): a node's bag, the command topics and counts among its own."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+    from ros_harness import NODE_START_S, Client, NodeProcess, fresh_domain_id
+
+    logs = tmp_path_factory.mktemp('node_log')
+    domain = fresh_domain_id()
+    node = NodeProcess(CONFIG_DIR / 'default.yaml', f'log.directory:={logs}',
+                       'node.lockstep:=true', 'node.diagnostics_rate_hz:=20.0',
+                       domain_id=domain)
+    client = Client(domain)
+    try:
+        def trigger(service):
+            return client.call(Trigger, names.resolved(service), timeout=NODE_START_S)
+        assert trigger(names.RESET).success  # answered once the node is up
+        wrench = client.node.create_publisher(WrenchStamped,
+                                              names.resolved(names.CHASER_WRENCH), 10)
+        winch = client.node.create_publisher(Float64, names.resolved(names.WINCH_TENSION), 10)
+        deadline = time.monotonic() + 15.0  # a failure deadline
+        while not (wrench.get_subscription_count() and winch.get_subscription_count()):
+            assert time.monotonic() < deadline, 'the node never subscribed to its commands'
+            time.sleep(0.01)  # polling the graph: no event exists for a match
+        diag = client.subscribe(DiagnosticArray, names.DIAGNOSTICS)
+        assert trigger(names.LAUNCH).success
+        command = WrenchStamped()
+        command.header.frame_id = names.FRAME_ID
+        command.wrench.force.x = 1e6
+        wrench.publish(command)
+        winch.publish(Float64(data=-5.0))
+        diag.wait_for(lambda m: m and all(
+            kv.value == '1' for s in m[-1].status if s.name == COMMANDS_STATUS
+            for kv in s.values if kv.key in ('wrench_received', 'winch_received')))
+        for _ in range(3):
+            assert trigger(names.STEP).success
+    finally:
+        client.close()
+        code = node.stop()
+    assert code == 0, node.output()
+    (path,) = logs.glob('*/*.mcap')
+    return _decoded(path)
+
+
+COMMANDS_STATUS = f'{names.NODE_NAME}: commands'  # ros/messages.py commands_status
+
+
+def test_the_bag_layout_names_only_what_a_bag_holds(node_bag, bag_messages):
+    panels = _layout('foxglove_bag.json')
+    paths = _message_paths(panels)
+    scripts = _user_scripts('foxglove_bag.json')
+    assert {t for t in paths if '.' not in t} - set(scripts) <= set(NODE_TOPICS)  # 3-D topics
+    named = [p for p in paths if p not in scripts]
+    for path in named:
+        values, count = _evaluate(path, node_bag)
         assert count and len(values) == count, path  # one value in every message of its topic
+    # the commands' panels have something to draw: the clipped counts the node logged
+    counted = {re.search(r'key=="(\w+)"', p).group(1): _evaluate(p, node_bag)[0][-1]
+               for p in named if COMMANDS_STATUS in p}
+    assert counted == {'force_clipped': '1', 'torque_clipped': '0', 'winch_clipped': '1',
+                       'rejected': '0', 'timed_out': '0'}, counted
+    # a `tethernet simulate` bag holds the same but what only commands make: no command
+    # topics, and in /diagnostics only the solver's status
+    commanded = {names.resolved(n) for n, *_ in names.COMMANDS}
+    for path in named:
+        topic = path.split('.')[0]
+        if topic in commanded:
+            assert topic not in bag_messages, path
+            continue
+        values, count = _evaluate(path, bag_messages)
+        expected = 0 if COMMANDS_STATUS in path else count
+        assert count and len(values) == expected, path
+    # the target is followed through the transforms a user script makes of its odometry
+    # (the 3D panel follows only frames that transforms define; a bag has no /tf)
+    for panel_id, cfg in _followers(panels).items():
+        (source,) = [t for t in cfg['topics'] if t in scripts]
+        inputs, reads = scripts[source]
+        assert inputs == [names.resolved(names.TARGET_ODOM)], panel_id
+        for read in reads:
+            values, count = _evaluate(inputs[0] + read, node_bag)
+            assert count and len(values) == count, read
+        assert {'.header', '.child_frame_id', '.pose.pose.position',
+                '.pose.pose.orientation'} <= set(reads)
+        assert {m.child_frame_id for m in node_bag[inputs[0]]} == {cfg['followTf']}
 
 
 def test_the_bag_layout_labels_each_metric_by_its_name(bag_messages):
@@ -132,11 +244,16 @@ def test_the_live_layout_names_only_the_live_views_channels():
     from tethernet_ros.config import load_config
     metric_names = set(CaptureRun(load_config(CONFIG_DIR / 'default.yaml')).metrics())
     blocks = streamer._BLOCKS['properties']
-    paths = _message_paths(_layout('foxglove_live.json'))
+    panels = _layout('foxglove_live.json')
+    paths = _message_paths(panels)
     assert paths, 'no panel names a topic'
+    # the target's frame comes on the transforms channel (the node sends `launcher` to
+    # `target` there: test_gnc_ros.py, test_the_live_view_carries_the_target_and_chaser_frames)
+    for cfg in _followers(panels).values():
+        assert streamer.TRANSFORMS_TOPIC in cfg['topics']
     for path in paths:
         topic = path.split('.')[0]
-        if path == streamer.SCENE_TOPIC:
+        if path in (streamer.SCENE_TOPIC, streamer.TRANSFORMS_TOPIC):
             continue
         m = re.fullmatch(r'(\w+)(?:\[(\d+)\])?', path[len(topic) + 1:])
         assert m, path
