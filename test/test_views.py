@@ -167,9 +167,11 @@ def node_bag(tmp_path_factory):
         command.wrench.force.x = 1e6
         wrench.publish(command)
         winch.publish(Float64(data=-5.0))
-        diag.wait_for(lambda m: m and all(
-            kv.value == '1' for s in m[-1].status if s.name == COMMANDS_STATUS
-            for kv in s.values if kv.key in ('wrench_received', 'winch_received')))
+        def received(m):  # both commands counted in the node's latest diagnostics
+            counts = {kv.key: kv.value for s in (m[-1].status if m else ())
+                      if s.name == COMMANDS_STATUS for kv in s.values}
+            return counts.get('wrench_received') == counts.get('winch_received') == '1'
+        diag.wait_for(received)
         for _ in range(3):
             assert trigger(names.STEP).success
     finally:
