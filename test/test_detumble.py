@@ -19,12 +19,16 @@ MISSION = 'config/default.yaml'
 
 
 def sense(omega=(0.0, 0.0, 0.2), chaser=(-40.0, 0.0, 0.0), bridle=(-1.0, 0.0, 0.0),
-          momentum=None, chaser_v=(0.0, 0.0, 0.0)):
+          momentum=None, chaser_v=(0.0, 0.0, 0.0), chaser_omega=(0.0, 0.0, 0.0),
+          target_v=(0.0, 0.0, 0.0)):
+    """The target at the origin, the spool 0.75 m along +x (the spool face's normal) from the
+    chaser's centre; masses 1500 and 500 kg, the chaser's inertia 187.5 kg m^2."""
     omega = np.array(omega, float)
     chaser = np.array(chaser, float)
-    return Sense(np.zeros(3), np.zeros(3), omega,
+    return Sense(np.zeros(3), np.array(target_v, float), omega,
                  1000.0 * omega if momentum is None else np.array(momentum, float),
-                 chaser, np.array(chaser_v, float), np.zeros(3), chaser + [0.75, 0, 0],
+                 chaser, np.array(chaser_v, float), np.array(chaser_omega, float),
+                 chaser + [0.75, 0, 0],
                  np.array([1.0, 0, 0]), np.array(bridle, float), 1500.0, 500.0, 187.5)
 
 
@@ -46,6 +50,15 @@ def test_the_winch_pulls_hard_while_the_bridle_swings_away_and_eases_as_it_comes
     assert away.winch_tension_n == d.mean_tension_n + d.tension_swing_n
     # the power on the body's rotation T s is negative on both halves' balance
     assert toward.winch_tension_n * 1.0 + away.winch_tension_n * -1.0 < 0.0
+    # inside the proportional band |s| < s_ref (0.02 m/s): the chaser and the bridle both at
+    # y = 1 put the line along -x exactly and r = (0, 1, 0), so s = u . (omega x r) = omega_z
+    assert d.swing_speed_mps == 0.02
+    half = detumble_command(cfg, sense(omega=(0, 0, 0.01), chaser=(-40.0, 1.0, 0),
+                                       bridle=(0.0, 1.0, 0.0)), 40.0)
+    assert half.winch_tension_n == pytest.approx(15.5 - 14.0 * 0.5)  # 8.5 N
+    back = detumble_command(cfg, sense(omega=(0, 0, -0.005), chaser=(-40.0, 1.0, 0),
+                                       bridle=(0.0, 1.0, 0.0)), 40.0)
+    assert back.winch_tension_n == pytest.approx(15.5 + 14.0 * 0.25)  # 19 N
 
 
 def test_the_thrust_matches_the_mean_tension_and_holds_the_separation():
@@ -57,6 +70,40 @@ def test_the_thrust_matches_the_mean_tension_and_holds_the_separation():
     assert -closer.force_n[0] > expected  # too close: thrust harder away
 
 
+def test_the_separation_damping_opposes_the_relative_velocity():
+    """At d_ref (no position error, no spin: H = 0, the line is the separation's direction
+    -x), F = (1 + 500/1500) 15.5 e_sep - m_c c v_rel with c = 0.15 /s, m_c = 500 kg: 75 N
+    per m/s of relative velocity, against it."""
+    cfg = load_config(MISSION)
+    assert cfg.detumble.hold_damping_per_s == 0.15 and cfg.detumble.mean_tension_n == 15.5
+    mean = 4.0 / 3.0 * 15.5
+    going = detumble_command(cfg, sense(omega=(0, 0, 0), chaser_v=(-0.1, 0.2, 0)), 40.0)
+    assert np.allclose(going.force_n, [-mean + 7.5, -15.0, 0.0])  # moving away: less thrust
+    coming = detumble_command(cfg, sense(omega=(0, 0, 0), chaser_v=(0.1, 0, 0)), 40.0)
+    assert np.allclose(coming.force_n, [-mean - 7.5, 0.0, 0.0])  # closing in: more
+    together = detumble_command(cfg, sense(omega=(0, 0, 0), chaser_v=(0.1, 0.2, 0),
+                                           target_v=(0.1, 0.2, 0)), 40.0)
+    assert np.allclose(together.force_n, [-mean, 0.0, 0.0])  # the relative velocity only
+
+
+def test_the_torque_turns_the_spool_face_to_the_bridle_and_damps_the_rotation():
+    """The torque I (k a x (-u) - c omega_c), a the spool face's normal; I = 187.5 kg m^2,
+    k = 0.05 /s^2, c = 0.5 /s."""
+    cfg = load_config(MISSION)
+    d = cfg.detumble
+    assert (d.attitude_gain_per_s2, d.attitude_damping_per_s) == (0.05, 0.5)
+    # spool at (-21, -15, 0), bridle at (-1, 0, 0): -u = (0.8, 0.6, 0); the face's normal
+    # +x turned toward it about +z: a x (-u) = (0, 0, 0.6)
+    turn = detumble_command(cfg, sense(omega=(0, 0, 0), chaser=(-21.75, -15.0, 0)), 40.0)
+    assert np.allclose(turn.torque_nm, [0.0, 0.0, 187.5 * 0.05 * 0.6])  # 5.625 N m
+    # the face on the line (-u = +x = a): the damping alone, against the rotation
+    damp = detumble_command(cfg, sense(omega=(0, 0, 0), chaser_omega=(0.1, 0, -0.2)), 40.0)
+    assert np.allclose(damp.torque_nm, [-9.375, 0.0, 18.75])
+    both = detumble_command(cfg, sense(omega=(0, 0, 0), chaser=(-21.75, -15.0, 0),
+                                       chaser_omega=(0.1, 0, -0.2)), 40.0)
+    assert np.allclose(both.torque_nm, [-9.375, 0.0, 5.625 + 18.75])
+
+
 def test_the_thrust_moves_the_line_across_the_angular_momentum():
     """H along +y, the chaser 5 m off the plane through the target normal to H: pushed back
     toward it (along -y), nothing along z."""
@@ -66,9 +113,14 @@ def test_the_thrust_moves_the_line_across_the_angular_momentum():
 
 
 def test_momentum_shares_along_the_line_and_the_bridle_axis():
-    s = sense(momentum=(3.0, 0.0, 4.0))  # line and bridle axis both along -x
+    """The bridle off the line: at (0, 4, 0), r_hat = (0, 1, 0); the spool at (-24, -3, 0),
+    so u = (-24, -7, 0) / 25. H = (0, 3, 4), |H| = 5: |H . u| / 5 = 0.84 / 5 = 0.168 along
+    the line, |H . r_hat| / 5 = 0.6 along the bridle axis."""
+    s = sense(chaser=(-24.75, -3.0, 0.0), bridle=(0.0, 4.0, 0.0), momentum=(0.0, 3.0, 4.0))
     shares = momentum_shares(s)
-    assert shares == {'along_line': pytest.approx(0.6), 'along_bridle_axis': pytest.approx(0.6)}
+    assert shares == {'along_line': pytest.approx(0.168), 'along_bridle_axis': pytest.approx(0.6)}
+    assert momentum_shares(sense(momentum=(0.0, 0.0, 0.0))) == {
+        'along_line': 0.0, 'along_bridle_axis': 0.0}
 
 
 def test_the_rate_envelope_and_the_detumbled_instant():
@@ -90,7 +142,35 @@ def test_without_closing_the_controller_refuses_to_start_and_says_why():
     run.launch()
     while not run.finished:
         run.advance(100 * run.stride)
+    # without the line nothing closes and the winch never takes over: the controller stays
+    # off whatever the refusal says (the next test has the refusal alone keep it off)
     assert run.detumble_start_s is None and not run.solver.rig.wrench[:6].any()
+
+
+def test_a_refusal_alone_keeps_the_controller_off_a_closed_line():
+    """No config gives a refusal the controller could otherwise fly through: its two causes
+    (closing.enabled, tether.enabled false) leave no closing or no chaser. So the default
+    mission (line and tether) carries one, set on the run: past towing.delay_s after the
+    closing the command in force is still the towing schedule (thrust along -launch_axis,
+    no torque, tether.tension_setpoint_n); cleared, the controller starts at the next
+    record instant."""
+    cfg = load_config(MISSION, ['solver.duration_s=10'])
+    run = CaptureRun(cfg)
+    assert run.detumble_refusal is None
+    run.detumble_refusal = 'set by the test'
+    run.launch()
+    while run.closed_s is None or run.time_s < run.closed_s + cfg.towing.delay_s + 1.0:
+        run.advance(run.stride)
+    assert run.detumble_start_s is None
+    force, torque = run.solver.rig.wrench[:3], run.solver.rig.wrench[3:6]
+    axis = run.model.launch_axis
+    assert force @ axis < 0.0 and np.allclose(np.cross(force, axis), 0.0)
+    assert not torque.any()
+    assert run.tether_state()['setpoint_n'] == cfg.tether.tension_setpoint_n
+    run.detumble_refusal = None
+    run.advance(run.stride)
+    assert run.detumble_start_s == run.time_s
+    assert run.solver.rig.wrench[3:6].any()  # the attitude PD flies the chaser
 
 
 def test_a_tension_swing_past_the_winch_range_is_refused():
