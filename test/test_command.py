@@ -6,6 +6,7 @@ import pytest
 from tethernet_ros.capture.run import CaptureRun, RunStateError
 from tethernet_ros.config import load_config
 from tethernet_ros.errors import InputError
+from tethernet_ros.interface import CONTROL_MODES, CONTROL_NAMES
 from tethernet_ros.physics.model import N_BLOCKS
 
 MISSION = 'config/default.yaml'
@@ -123,3 +124,38 @@ def test_read_outs(run):
     loop_m = 2 * (run.cfg.net.length_m + run.cfg.net.width_m) + 2 * to_blocks_m.sum()
     assert run.line_state() == {'tension_n': 0.0, 'closed': False,
                                 'rest_length_m': pytest.approx(loop_m, rel=1e-12)}
+
+
+def test_the_control_state_shows_what_was_asked_and_what_is_applied(run):
+    """`~/control/state`'s values: before closing the tether pays out against its brake (mode
+    brake) with no built-in thrust; a force past the limit is shown as asked and as flown
+    (scaled to max_force_n along its direction), the setpoint likewise, in mode external;
+    released, the built-in behaviour is back."""
+    lim = run.control_limits
+    state = run.control_state()
+    assert set(state) == set(CONTROL_NAMES)
+    assert CONTROL_MODES[int(state['mode'])] == 'brake'
+    assert [state[f'force_{a}_n'] for a in 'xyz'] == [0.0, 0.0, 0.0]
+    assert state['winch_setpoint_n'] == run.cfg.tether.tension_setpoint_n
+    asked = [0.0, 3 * lim['max_force_n'], 4 * lim['max_force_n']]  # |F| = 5 limits
+    run.command(force_n=asked, winch_tension_n=1e4)
+    state = run.control_state()
+    assert CONTROL_MODES[int(state['mode'])] == 'external'
+    assert [state[f'force_cmd_{a}_n'] for a in 'xyz'] == asked
+    assert np.allclose([state[f'force_{a}_n'] for a in 'xyz'],
+                       [0.0, 0.6 * lim['max_force_n'], 0.8 * lim['max_force_n']], rtol=1e-15)
+    assert np.array_equal([state[f'force_{a}_n'] for a in 'xyz'], run.solver.rig.force_n)
+    assert (state['winch_setpoint_cmd_n'], state['winch_setpoint_n']) == (1e4, lim[
+        'tension_limit_n'])
+    assert (state['tension_limit_n'], state['max_force_n']) == (
+        lim['tension_limit_n'], lim['max_force_n'])
+    run.release_command()
+    assert CONTROL_MODES[int(run.control_state()['mode'])] == 'brake'
+
+
+def test_without_a_tether_there_is_no_control_state():
+    r = CaptureRun(load_config(MISSION, ['tether.enabled=false', 'closing.enabled=false',
+                                         'detumble.enabled=false', 'solver.duration_s=0.1']))
+    r.launch()
+    r.advance(r.stride)
+    assert r.control_state() is None

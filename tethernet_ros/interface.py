@@ -25,6 +25,7 @@ TARGET_ODOM = '~/target/odom'
 CHASER_ODOM = '~/chaser/odom'
 TETHER_STATE = '~/tether/state'
 CLOSING_LINE_STATE = '~/closing_line/state'
+CONTROL_STATE = '~/control/state'
 CHASER_WRENCH = '~/chaser/wrench_cmd'   # subscribed: the user's GNC commands
 WINCH_TENSION = '~/tether/winch_tension_cmd'
 TARGET_RELATIVE = '~/sensors/target_relative'  # sensors.enabled only
@@ -65,6 +66,11 @@ TOPICS = [
     (CLOSING_LINE_STATE, 'sensor_msgs/msg/JointState', 'node.state_rate_hz',
      f'joint `{CLOSING_LINE_JOINT}`: position = rest length (m), velocity = its rate (m/s), '
      'effort = tension (N)'),
+    (CONTROL_STATE, 'sensor_msgs/msg/JointState', 'node.state_rate_hz',
+     'with a main tether, the control in force: name[k] labels position[k]: `mode` (0 brake, '
+     '1 towing, 2 detumble, 3 external), `winch_setpoint_cmd_n` and `winch_setpoint_n` (asked, '
+     'applied), `tension_limit_n`, `force_cmd_{x,y,z}_n` and `force_{x,y,z}_n` (chaser force '
+     'asked and applied, frame `launcher`), `max_force_n`; velocity and effort NaN'),
 ]
 # published only when their config says so (not in every bag): the same columns
 OPTIONAL_TOPICS = [
@@ -104,6 +110,15 @@ METRIC_NAMES = ('launch_distance_m', 'long_side_m', 'short_side_m', 'area_m2',
                 'perimeter_area_m2', 'first_contact_s', 'wrapped', 'wing_strike', 'missed',
                 'target_spin_deg_s', 'peak_contact_force_n', 'closed', 'closing_tension_n',
                 'tether_tension_n', 'tether_paid_out_m', 'chaser_distance_m')
+
+# `~/control/state`: name[k] labels position[k], in this order. `mode` is the index in
+# CONTROL_MODES of what commands the chaser and the winch: brake (the tether paid out against
+# its brake, before the line has closed), towing (the towing schedule), detumble (the built-in
+# controller), external (a GNC command holds at least one part). Forces in frame `launcher`.
+CONTROL_MODES = ('brake', 'towing', 'detumble', 'external')
+CONTROL_NAMES = ('mode', 'winch_setpoint_cmd_n', 'winch_setpoint_n', 'tension_limit_n',
+                 'force_cmd_x_n', 'force_cmd_y_n', 'force_cmd_z_n',
+                 'force_x_n', 'force_y_n', 'force_z_n', 'max_force_n')
 
 
 def for_block(name: str, block: int) -> str:

@@ -72,6 +72,7 @@ from tethernet_ros.capture.outcome import SECURED as R_SECURED
 from tethernet_ros.capture.outcome import WING_STRIKE as R_WING_STRIKE
 from tethernet_ros.config import Config, detumble_refusal
 from tethernet_ros.errors import DivergenceError, TethernetError
+from tethernet_ros.interface import CONTROL_MODES
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver, steps_per_interval
 from tethernet_ros.physics.target import (
@@ -124,6 +125,8 @@ class CaptureRun:
         self.closed_s: float | None = None
         self.released_s: float | None = None
         self._external: dict[str, np.ndarray | float] = {}  # the held parts of command()
+        self._asked: dict[str, np.ndarray | float] = {}  # the same parts as given, unsaturated
+        self._control: tuple[str, Command, Command] | None = None  # mode, asked, applied
         self._limits = control_limits(cfg)
         self.detumble_refusal = detumble_refusal(cfg)  # why the controller will not start
         self.detumble_start_s: float | None = None
@@ -242,10 +245,10 @@ class CaptureRun:
         if rig.tether is not None:
             self._apply_control()
 
-    def _builtin_command(self) -> Command:
-        """The built-in behaviour now: the detumble controller from towing.delay_s after
-        closing if detumble.enabled (and it can start), else the towing schedule along
-        -launch_axis and the configured winch setpoint."""
+    def _builtin_command(self) -> tuple[Command, str]:
+        """The built-in behaviour now, and its mode (interface.CONTROL_MODES): the detumble
+        controller from towing.delay_s after closing if detumble.enabled (and it can start),
+        else the towing schedule along -launch_axis and the configured winch setpoint."""
         tow, thrust = self.cfg.towing, 0.0
         if (self.cfg.detumble.enabled and self.detumble_refusal is None
                 and self.closed_s is not None and self.time_s >= self.closed_s + tow.delay_s):
@@ -254,24 +257,45 @@ class CaptureRun:
                 self.detumble_start_s = self.time_s
                 self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
                                                               - sense.target_position_m))
-            return detumble_command(self.cfg, sense, self._separation_ref_m)
+            return detumble_command(self.cfg, sense, self._separation_ref_m), 'detumble'
         if self.closed_s is not None:
             thrust = thrust_n(self.time_s, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n)
         return Command(-thrust * self.model.launch_axis, np.zeros(3),
-                       self.cfg.tether.tension_setpoint_n)
+                       self.cfg.tether.tension_setpoint_n), 'towing'
 
     def _apply_control(self) -> None:
         """The command in force (external parts over the built-in ones), saturated, to the
         chaser and the winch."""
-        builtin = self._builtin_command()
-        ext = self._external
+        builtin, mode = self._builtin_command()
+        ext, raw = self._external, self._asked
         command, _ = saturate(Command(ext.get('force_n', builtin.force_n),
                                       ext.get('torque_nm', builtin.torque_nm),
                                       ext.get('winch_tension_n', builtin.winch_tension_n)),
                               self._limits)
+        asked = Command(raw.get('force_n', builtin.force_n),
+                        raw.get('torque_nm', builtin.torque_nm),
+                        raw.get('winch_tension_n', builtin.winch_tension_n))
         rig = self.solver.rig
         rig.set_wrench(command.force_n, command.torque_nm)
         rig.set_winch_setpoint(command.winch_tension_n)
+        mode = 'external' if ext else 'brake' if rig.winch_mode == 'brake' else mode
+        self._control = (mode, asked, command)
+
+    def control_state(self) -> dict[str, float] | None:
+        """The control in force (set at the last record instant or command), by CONTROL_NAMES
+        (`~/control/state`): its mode's index in CONTROL_MODES, the winch setpoint asked and
+        applied with the tension limit, the chaser force asked and applied (launcher frame)
+        with its limit; None without a main tether."""
+        if self._control is None:
+            return None
+        mode, asked, applied = self._control
+        return {'mode': float(CONTROL_MODES.index(mode)),
+                'winch_setpoint_cmd_n': asked.winch_tension_n,
+                'winch_setpoint_n': applied.winch_tension_n,
+                'tension_limit_n': self._limits['tension_limit_n'],
+                **{f'force_cmd_{a}_n': float(v) for a, v in zip('xyz', asked.force_n)},
+                **{f'force_{a}_n': float(v) for a, v in zip('xyz', applied.force_n)},
+                'max_force_n': self._limits['max_force_n']}
 
     def _sense(self) -> Sense:
         """The state the detumble law reads (target, chaser, the tether's ends)."""
@@ -303,18 +327,26 @@ class CaptureRun:
         RunStateError before launch, after the run finished or without a chaser; InputError
         naming the field for NaN, infinities or a wrong shape (nothing changes then)."""
         self._check_commandable('command')
+        asked: dict[str, np.ndarray | float] = {}
+        if force_n is not None:
+            asked['force_n'] = vector('force_n', force_n)
+        if torque_nm is not None:
+            asked['torque_nm'] = vector('torque_nm', torque_nm)
+        if winch_tension_n is not None:
+            asked['winch_tension_n'] = scalar('winch_tension_n', winch_tension_n)
         parts: dict[str, np.ndarray | float] = {}
         clipped = {'force_clipped': False, 'torque_clipped': False, 'winch_clipped': False}
-        if force_n is not None:
+        if 'force_n' in asked:
             parts['force_n'], clipped['force_clipped'] = saturate_norm(
-                vector('force_n', force_n), self._limits['max_force_n'])
-        if torque_nm is not None:
+                asked['force_n'], self._limits['max_force_n'])
+        if 'torque_nm' in asked:
             parts['torque_nm'], clipped['torque_clipped'] = saturate_norm(
-                vector('torque_nm', torque_nm), self._limits['max_torque_nm'])
-        if winch_tension_n is not None:
+                asked['torque_nm'], self._limits['max_torque_nm'])
+        if 'winch_tension_n' in asked:
             parts['winch_tension_n'], clipped['winch_clipped'] = saturate_setpoint(
-                scalar('winch_tension_n', winch_tension_n), self._limits)
+                asked['winch_tension_n'], self._limits)
         self._external.update(parts)
+        self._asked.update(asked)
         self._apply_control()
         return clipped
 
@@ -323,6 +355,7 @@ class CaptureRun:
         `command`)."""
         self._check_commandable('release the command')
         self._external.clear()
+        self._asked.clear()
         self._apply_control()
 
     @property

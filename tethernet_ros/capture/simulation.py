@@ -54,6 +54,7 @@ class RunResult:
     rig_history: list[dict] | None = None  # closing line and tether metrics, when present
     #                                        (and the line's rest length)
     chaser_states: np.ndarray | None = None  # (T, 13), tether on
+    control_history: list[dict] | None = None  # CaptureRun.control_state(), tether on
 
     @cached_property
     def _rig_parts(self) -> Rigging:
@@ -106,6 +107,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
     rigged = solver.rig.present
     rig = [] if rigged else None
     chaser = np.empty((n_frames, 13)) if solver.rig.tether is not None else None
+    control = [] if chaser is not None else None
 
     def record(k: int) -> None:
         pos[k], vel[k], tension[k] = solver.x, solver.v, solver.tension
@@ -116,6 +118,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
                 rig[-1]['closing_rest_length_m'] = solver.rig.line_rest_m
         if chaser is not None:
             chaser[k] = solver.rig.chaser
+            control.append(run.control_state())
         momentum[k] = solver.momentum()
         if targeted:
             states[k], events[k] = solver.tstate, solver.events
@@ -141,7 +144,8 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
         fig9_tension_time_s=fig9_time, wall_s=wall,
         contact=solver.contact_summary(), target_states=states,
         target_boxes=solver.boxes if targeted else None, events_history=events,
-        outcome=run.outcome(), rig_history=rig, chaser_states=chaser)
+        outcome=run.outcome(), rig_history=rig, chaser_states=chaser,
+        control_history=control)
 
 
 def campaign_run(cfg: Config, *, seed: int | None = None, block_mass_kg=None,

@@ -131,6 +131,9 @@ def _frame_state(result: RunResult):
         if rig and 'tether_paid_out_m' in rig[k]:
             out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, bodies.tether_state(
                 t, paid[k], paid_rate[k], rig[k]['tether_tension_n'])))
+        if result.control_history and result.control_history[k] is not None:
+            out.append((names.CONTROL_STATE, ros_messages.JOINT_STATE, serialize_message(
+                ros_messages.metrics(result.control_history[k], t, names.CONTROL_NAMES))))
         if rig and 'closing_rest_length_m' in rig[k]:
             out.append((names.CLOSING_LINE_STATE, ros_messages.JOINT_STATE,
                         bodies.closing_line_state(t, rest[k], rest_rate[k],

@@ -173,16 +173,17 @@ def towing_tension(model: NetModel, tension: np.ndarray) -> np.ndarray:
     return out
 
 
-def metrics(values: dict, time_s: float) -> JointState:
-    """The `~/metrics` values (outcome.metric_values) as a stamped JointState: `name[k]`
+def metrics(values: dict, time_s: float, labels=METRIC_NAMES) -> JointState:
+    """The `~/metrics` values (outcome.metric_values), or another labelled set (`labels`:
+    interface.CONTROL_NAMES for `~/control/state`), as a stamped JointState: `name[k]`
     labels `position[k]` (a value not given is -1); `velocity` and `effort` hold one NaN per
-    metric ("not measured", as sensor_msgs/BatteryState marks an unmeasured value). Not left
+    value ("not measured", as sensor_msgs/BatteryState marks an unmeasured value). Not left
     empty: rosbags' CDR reader aligns an empty float64[] to 8 bytes where Fast CDR writes no
     padding, and rejects the message (docs/logs.md)."""
-    unmeasured = [math.nan] * len(METRIC_NAMES)
+    unmeasured = [math.nan] * len(labels)
     return JointState(header=Header(stamp=stamp(time_s), frame_id=FRAME_ID),
-                      name=list(METRIC_NAMES),
-                      position=[float(values.get(n, -1.0)) for n in METRIC_NAMES],
+                      name=list(labels),
+                      position=[float(values.get(n, -1.0)) for n in labels],
                       velocity=unmeasured, effort=unmeasured)
 
 

@@ -78,6 +78,7 @@ class CaptureNode(Node):
         self.pub_chaser_odom = self.create_publisher(Odometry, names.CHASER_ODOM, reliable)
         self.pub_tether = self.create_publisher(JointState, names.TETHER_STATE, reliable)
         self.pub_line = self.create_publisher(JointState, names.CLOSING_LINE_STATE, reliable)
+        self.pub_control = self.create_publisher(JointState, names.CONTROL_STATE, reliable)
         self.pub_sensor = self.create_publisher(Odometry, names.TARGET_RELATIVE, reliable)
         for kind, name, callback in ((Trigger, names.LAUNCH, self._on_launch),
                                      (Trigger, names.RESET, self._on_reset),
@@ -451,6 +452,8 @@ class CaptureNode(Node):
             self._emit_serialised(self.pub_tether, bodies.tether_state(
                 t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n']),
                 ros_messages.JOINT_STATE)
+        if (control := run.control_state()) is not None:
+            self._emit(self.pub_control, ros_messages.metrics(control, t, names.CONTROL_NAMES))
         if rig.line is not None:
             line = run.line_state()
             rate = self._line_rate.sample(t, line['rest_length_m'])
