@@ -1,6 +1,7 @@
 """The post-capture phase in the replay and the plots: a mission flown through capture_node into
 the tow (`tethernet mission`, 11 s), its `mission.rrd` read back with rerun's own reader and
-its post-capture figure, both against the bag read by mcap-ros2-support (not our decoder)."""
+its post-capture figure, both against the bag read by mcap-ros2-support (not our decoder);
+a clipped chaser force on a `tethernet simulate` bag, asked above applied."""
 import json
 import os
 import subprocess
@@ -17,7 +18,6 @@ from rerun.chunk import RrdReader
 
 from tethernet_ros import interface as names
 from tethernet_ros.logs import replay as rp
-from tethernet_ros.logs.post_capture import EXTERNAL, MODE_NAMES
 from tethernet_ros.logs.reader import load
 from tethernet_ros.plots.from_log import plot_log
 
@@ -27,8 +27,11 @@ from ros_harness import claimed_domain
 # 11 s: the line closes at 5.7 s and the detumble law starts at 7.7 s (the default mission,
 # seed 0: closed_s + towing.delay_s), so the log holds 3.3 s of it; as fast as the node can
 DURATION_S = 11.0
-TARGET, CHASER, TETHER, METRICS, DIAGNOSTICS = (names.resolved(n) for n in (
-    names.TARGET_ODOM, names.CHASER_ODOM, names.TETHER_STATE, names.METRICS, names.DIAGNOSTICS))
+TARGET, CHASER, TETHER, CONTROL, METRICS, DIAGNOSTICS = (names.resolved(n) for n in (
+    names.TARGET_ODOM, names.CHASER_ODOM, names.TETHER_STATE, names.CONTROL_STATE,
+    names.METRICS, names.DIAGNOSTICS))
+BRAKE, TOWING, DETUMBLE, EXTERNAL = (names.CONTROL_MODES.index(m) for m in (
+    'brake', 'towing', 'detumble', 'external'))
 F32 = 1e-6  # rerun keeps positions as float32: relative error of a float32 round trip
 
 
@@ -47,18 +50,33 @@ def mission(tmp_path_factory):
     return out, bag, report
 
 
-@pytest.fixture(scope='module')
-def logged(mission):
-    """The bag's state topics, metrics and diagnostics: topic -> [(stamp s, message)],
-    decoded by mcap-ros2-support."""
-    _, bag, _ = mission
+def _decoded(bag):
+    """The bag's state topics, control state, metrics and diagnostics: topic -> [(stamp s,
+    message)], decoded by mcap-ros2-support."""
     out = defaultdict(list)
     with open(next(bag.glob('*.mcap')), 'rb') as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         for _, channel, _, msg in reader.iter_decoded_messages(
-                topics=[TARGET, CHASER, TETHER, METRICS, DIAGNOSTICS]):
+                topics=[TARGET, CHASER, TETHER, CONTROL, METRICS, DIAGNOSTICS]):
             out[channel.topic].append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
                                        msg))
+    return out
+
+
+@pytest.fixture(scope='module')
+def logged(mission):
+    return _decoded(mission[1])
+
+
+def _control(logged):
+    """~/control/state as [(stamp, CONTROL_NAMES -> value, with |force| asked and applied)]."""
+    out = []
+    for t, m in logged[CONTROL]:
+        assert tuple(m.name) == names.CONTROL_NAMES
+        c = dict(zip(m.name, m.position))
+        c['asked_n'], c['applied_n'] = (np.linalg.norm([c[f'{p}_{a}_n'] for a in 'xyz'])
+                                        for p in ('force_cmd', 'force'))
+        out.append((t, c))
     return out
 
 
@@ -160,34 +178,31 @@ def test_the_recording_holds_the_post_capture_entities_with_the_bags_values(miss
                       for _, m in logged[TARGET]])
     assert _at(rec['/post/rate/envelope_deg_s'], times[-1]) == pytest.approx(
         rates[times >= times[-1] - 10.0].max(), rel=1e-12)
-    # tension, three instants: ~/tether/state effort; the limit: tether.tension_limit_n
+    # tension and paid-out length, three instants: ~/tether/state effort and position
     tether = {t: m for t, m in logged[TETHER]}
     for t in _three(list(tether), outcome):
         assert _at(rec['/post/tension/tension_n'], t) == tether[t].effort[0]
         assert _at(rec['/post/paid_out/paid_out_m'], t) == tether[t].position[0]
-        assert _at(rec['/post/tension/limit_n'], t) == 30.0
-    # setpoint, thrust, mode at three instants of the law's series (not logged: recomputed
-    # from the logged state, logs/post_capture.py): before the law, the configured
-    # tether.tension_setpoint_n and the towing schedule (no thrust until towing.delay_s after
-    # closing, when the law takes over); from the law's start, the law's own setpoint on the
-    # logged state, within its swing about detumble.mean_tension_n, and the thrust saturated
-    cfg = load(mission[1]).config
-    law_t = rec['/post/tension/setpoint_n']['sim_time']
-    towing, started, end = _three(law_t, outcome)
-    assert _at(rec['/post/tension/setpoint_n'], towing) == cfg.tether.tension_setpoint_n
-    assert _at(rec['/post/force/commanded_n'], towing) == 0.0
-    assert _at(rec['/post/mode/control'], towing) == 1   # towing schedule
-    d = cfg.detumble
-    for t in (started, end):
-        assert (d.mean_tension_n - d.tension_swing_n <= _at(rec['/post/tension/setpoint_n'], t)
-                <= d.mean_tension_n + d.tension_swing_n)
-        assert _at(rec['/post/mode/control'], t) == 2    # detumble law
-        commanded = _at(rec['/post/force/commanded_n'], t)
-        assert commanded > 0.0
-        assert _at(rec['/post/force/applied_n'], t) == min(commanded, cfg.chaser.max_force_n)
-    assert rec['/post/mode/changes']['TextLog:text'] == [[MODE_NAMES[k]] for k in (0, 1, 2)]
+    # the control in force, as ~/control/state logged it (not recomputed), three instants:
+    # the winch setpoint asked and applied, the tension limit, |force| asked and applied, the
+    # force limit and the mode (towing schedule, then the detumble law)
+    control = dict(_control(logged))
+    for t, mode in zip(_three(list(control), outcome), (TOWING, DETUMBLE, DETUMBLE)):
+        c = control[t]
+        assert _at(rec['/post/tension/setpoint_cmd_n'], t) == c['winch_setpoint_cmd_n']
+        assert _at(rec['/post/tension/setpoint_n'], t) == c['winch_setpoint_n']
+        assert _at(rec['/post/tension/limit_n'], t) == c['tension_limit_n'] == 30.0
+        assert _at(rec['/post/force/commanded_n'], t) == pytest.approx(c['asked_n'], rel=1e-12)
+        assert _at(rec['/post/force/applied_n'], t) == pytest.approx(c['applied_n'], rel=1e-12)
+        assert _at(rec['/post/force/limit_n'], t) == c['max_force_n'] == 40.0
+        assert _at(rec['/post/mode/control'], t) == c['mode'] == mode
+    # (tether.tension_limit_n, chaser.max_force_n: the bag's configuration, the default's)
+    assert control[_three(list(control), outcome)[2]]['applied_n'] > 0.0  # the law thrusts
+    assert rec['/post/mode/changes']['TextLog:text'] == [[m] for m in (
+        'brake', 'towing', 'detumble')]
     modes = {v for (v,) in rec['/post/mode/control']['Scalars:scalars']}
-    assert modes == {0, 1, 2} and EXTERNAL not in modes  # no GNC node commanded here
+    assert modes == {c['mode'] for c in control.values()} == {BRAKE, TOWING, DETUMBLE}
+    # (no GNC node commanded here: never external)
     # the momentum's arrow: from the target's centre, along H = R I w
     arrows = rec['/target/momentum']
     assert np.allclose(np.linalg.norm(np.concatenate(arrows['Arrows3D:vectors']), axis=1),
@@ -233,11 +248,50 @@ def test_the_post_capture_figure_draws_the_bags_series(mission, logged, drawn, t
     tether = [(t, m) for t, m in logged[TETHER] if t >= wrap]
     np.testing.assert_array_equal(x, [t for t, _ in tether])
     np.testing.assert_array_equal(y, [m.effort[0] for _, m in tether])
-    x, y = series(tension)[1]  # the setpoint: from the line's closing, 10 N then the law's
-    assert np.nanmin(y) >= 1.0 and np.nanmax(y) <= 30.0  # tether.setpoint_min_n, limit
+    control = [(t, c) for t, c in _control(logged) if t >= wrap]  # as tether: every message
+    for (x, y), key in zip(series(tension)[1:], ('winch_setpoint_cmd_n', 'winch_setpoint_n',
+                                                 'tension_limit_n'), strict=True):
+        np.testing.assert_array_equal(x, [t for t, _ in control])
+        np.testing.assert_array_equal(y, [c[key] for _, c in control])
     x, y = series(separation)[0]
     metrics = {t: dict(zip(m.name, m.position))['chaser_distance_m'] for t, m in logged[METRICS]}
     np.testing.assert_allclose(y, [metrics[t] for t in x], rtol=1e-12)
-    (x, commanded), (_, applied) = series(thrust)
-    np.testing.assert_array_equal(applied, np.minimum(commanded, 40.0))  # chaser.max_force_n
-    assert applied.max() > 0.0
+    for (x, y), key in zip(series(thrust), ('asked_n', 'applied_n', 'max_force_n'),
+                           strict=True):
+        np.testing.assert_array_equal(x, [t for t, _ in control])
+        np.testing.assert_allclose(y, [c[key] for _, c in control], rtol=1e-12)
+    assert series(thrust)[1][1].max() > 0.0  # the law thrusts
+
+
+# the law asks (1 + m_c / m_t) T_0 along the line, about 14 N in the default mission (14.1 to
+# 14.6 N measured over 7.7-8.5 s of this run): a 12 N limit clips it from the law's start
+CLIPPED_LIMIT_N = 12.0
+
+
+def test_a_clipped_force_shows_asked_above_applied(tmp_path, drawn):
+    """With chaser.max_force_n below what the law asks, the replay's and the figure's force
+    series are the bag's: asked above applied, applied at the limit."""
+    bag = tmp_path / 'run'
+    proc = subprocess.run([sys.executable, '-m', 'tethernet_ros.cli', 'simulate', '--mcap',
+                           str(bag), '--set', 'solver.duration_s=8.5',
+                           '--set', f'chaser.max_force_n={CLIPPED_LIMIT_N}'],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    control = _control(_decoded(bag))
+    clipped = [(t, c) for t, c in control if c['asked_n'] > CLIPPED_LIMIT_N]
+    assert len(clipped) > 10  # the law's 0.8 s
+    for t, c in clipped:
+        assert c['applied_n'] == pytest.approx(CLIPPED_LIMIT_N, rel=1e-12)
+    rp.replay(bag, save=tmp_path / 'run.rrd')
+    rec, _ = _rrd(tmp_path / 'run.rrd')
+    for t, c in (clipped[0], clipped[len(clipped) // 2], clipped[-1]):
+        assert _at(rec['/post/force/commanded_n'], t) == pytest.approx(c['asked_n'], rel=1e-12)
+        assert _at(rec['/post/force/applied_n'], t) == pytest.approx(CLIPPED_LIMIT_N, rel=1e-12)
+        assert _at(rec['/post/force/limit_n'], t) == CLIPPED_LIMIT_N
+    plot_log(bag, tmp_path)
+    thrust = visible_axes(drawn['post_capture.png'])[3]
+    (x, asked), (_, applied), (_, limit) = series(thrust)
+    k = np.searchsorted(x, [t for t, _ in clipped])
+    np.testing.assert_allclose(asked[k], [c['asked_n'] for _, c in clipped], rtol=1e-12)
+    np.testing.assert_allclose(applied[k], CLIPPED_LIMIT_N, rtol=1e-12)
+    assert np.all(limit == CLIPPED_LIMIT_N)

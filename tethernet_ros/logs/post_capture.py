@@ -1,20 +1,17 @@
 """What a replay and the plots draw of the tow and the detumble, from a run log's arrays (no I/O).
 
-From the bag as logged: the target's rate (|body rate| of `~/target/odom`) and its envelope
-(the largest rate over the last ENVELOPE_S, as the run's residual_rate_deg_s, here on the
-logged instants), the main tether's tension and paid-out length (`~/tether/state`), the two
-centres' separation (the two odometries), the bodies' attitudes, and the target's angular
-momentum H = R I w (I from the logged configuration's target) and its shares along the pull's
-line and the centre-to-bridle axis (the main tether marker's ends).
+As logged: the main tether's tension and paid-out length (`~/tether/state`); the control in
+force (`~/control/state`): the controller's mode, the winch setpoint as asked and as applied
+with the tension limit, the chaser force as asked and as applied (saturated) with its limit,
+whoever commanded them (the built-in law or a GNC node).
 
-Not in the bag: the winch's setpoint, the chaser's commanded and applied force and the
-controller's mode. They are recomputed here from the logged state: the mode from the result's
-instants (closed_s, detumble_start_s) and the commands' counts in /diagnostics; the setpoint
-and the force by the built-in law itself (capture/detumble.py, then the run's saturation), on
-the instants where the markers and both odometries were logged together. That is what flew
-while the built-in law held the control: from the first external command counted in
-/diagnostics on, the recomputed series stop (NaN) and the mode says `external`. The
-limits (tension, thrust, safe distance) are the logged configuration's.
+Derived views of the logged state (not logged as such): the target's rate (|body rate| of
+`~/target/odom`) and its envelope (the largest rate over the last ENVELOPE_S, as the run's
+residual_rate_deg_s, here on the logged instants), the two centres' separation (the two
+odometries), and the target's angular momentum H = R I w (I from the logged configuration's
+target) with its shares along the pull's line and the centre-to-bridle axis (the main tether
+marker's ends; capture/detumble.py's momentum_shares). The safe distance is the logged
+configuration's.
 """
 from __future__ import annotations
 
@@ -22,43 +19,44 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tethernet_ros.capture.command import control_limits, saturate_norm, saturate_setpoint
-from tethernet_ros.capture.detumble import ENVELOPE_S, Sense, detumble_command, momentum_shares
+from tethernet_ros.capture.detumble import ENVELOPE_S, Sense, momentum_shares
 from tethernet_ros.capture.outcome import rotations
 from tethernet_ros.logs.reader import LogData
 from tethernet_ros.physics.target import T_IX, T_IY, T_IZ, build_target
-from tethernet_ros.physics.tether import thrust_n
 
-# the controller's mode, a step series: its codes and names
-BRAKE, TOW_SCHEDULE, DETUMBLE, EXTERNAL = 0, 1, 2, 3
-MODE_NAMES = ('brake (deployment, closing)', 'towing schedule', 'detumble law', 'external')
 SAME_INSTANT_S = 1e-6  # messages of one tick carry one stamp (simulated time)
+
+
+def _empty(*shape):
+    return field(default_factory=lambda: np.zeros((0, *shape)))
 
 
 @dataclass
 class PostCapture:
     """The post-capture series of one log, times in simulated s, SI units."""
 
-    tension_limit_n: float
-    max_force_n: float
     safe_distance_m: float
-    t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the odometries' instants
-    rate_deg_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    envelope_deg_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    separation_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    momentum_dir: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # unit H
-    tether_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    tension_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    paid_out_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    # at the instants with markers and both odometries (the law's inputs)
-    law_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    setpoint_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    force_commanded_n: np.ndarray = field(default_factory=lambda: np.zeros(0))  # |F|
-    force_applied_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    share_along_line: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    share_along_bridle_axis: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    mode_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    t: np.ndarray = _empty()  # the odometries' instants
+    rate_deg_s: np.ndarray = _empty()
+    envelope_deg_s: np.ndarray = _empty()
+    separation_m: np.ndarray = _empty()
+    momentum_dir: np.ndarray = _empty(3)  # unit H
+    tether_t: np.ndarray = _empty()
+    tension_n: np.ndarray = _empty()
+    paid_out_m: np.ndarray = _empty()
+    # at the instants with markers and both odometries
+    share_t: np.ndarray = _empty()
+    share_along_line: np.ndarray = _empty()
+    share_along_bridle_axis: np.ndarray = _empty()
+    # ~/control/state as logged; forces as their norms (launcher frame)
+    control_t: np.ndarray = _empty()
+    mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # CONTROL_MODES index
+    setpoint_cmd_n: np.ndarray = _empty()
+    setpoint_n: np.ndarray = _empty()
+    tension_limit_n: np.ndarray = _empty()
+    force_cmd_n: np.ndarray = _empty()
+    force_n: np.ndarray = _empty()
+    max_force_n: np.ndarray = _empty()
 
     @property
     def present(self) -> bool:
@@ -78,78 +76,52 @@ def _rot(pose: np.ndarray) -> np.ndarray:
 
 
 def post_capture(data: LogData) -> PostCapture:
-    """The series above from `data` (empty ones where the log has no target, chaser or
-    tether)."""
+    """The series above from `data` (empty ones where the log has no target, chaser, tether
+    or control state)."""
     cfg = data.config
-    out = PostCapture(cfg.tether.tension_limit_n, cfg.chaser.max_force_n,
-                      cfg.chaser.safe_distance_m)
+    out = PostCapture(cfg.chaser.safe_distance_m)
     out.tether_t, out.tension_n, out.paid_out_m = (data.tether_t, data.tether_tension_n,
                                                    data.tether_paid_out_m)
+    if len(data.control_t):
+        c = data.control
+        out.control_t, out.mode = data.control_t, c['mode'].astype(int)
+        out.setpoint_cmd_n, out.setpoint_n, out.tension_limit_n, out.max_force_n = (
+            c[k] for k in ('winch_setpoint_cmd_n', 'winch_setpoint_n', 'tension_limit_n',
+                           'max_force_n'))
+        out.force_cmd_n, out.force_n = (
+            np.linalg.norm([c[f'{prefix}_{a}_n'] for a in 'xyz'], axis=0)
+            for prefix in ('force_cmd', 'force'))
     if not len(data.target_t) or not len(data.chaser_t):
         return out
     both = np.intersect1d(data.target_t, data.chaser_t)
     ti, ci = (np.searchsorted(t, both) for t in (data.target_t, data.chaser_t))
     tpose, ttwist = data.target_pose[ti], data.target_twist[ti]
-    cpose, ctwist = data.chaser_pose[ci], data.chaser_twist[ci]
+    cpose = data.chaser_pose[ci]
     out.t = both
     out.rate_deg_s = np.degrees(np.linalg.norm(ttwist[:, 3:6], axis=1))
     out.envelope_deg_s = envelope(both, out.rate_deg_s)
     out.separation_m = np.linalg.norm(cpose[:, :3] - tpose[:, :3], axis=1)
-    target = build_target(cfg).params
-    t_rot, c_rot = _rot(tpose), _rot(cpose)
-    inertia = target[[T_IX, T_IY, T_IZ]]
+    t_rot = _rot(tpose)
+    inertia = build_target(cfg).params[[T_IX, T_IY, T_IZ]]
     momentum = np.einsum('kij,kj->ki', t_rot, inertia * ttwist[:, 3:6])
     norm = np.linalg.norm(momentum, axis=1, keepdims=True)
     out.momentum_dir = momentum / np.where(norm > 0, norm, 1.0)
-    _law(out, data, (tpose, ttwist, t_rot, momentum), (cpose, ctwist, c_rot), float(target[0]))
+    _shares(out, data, tpose, momentum)
     return out
 
 
-def _law(out: PostCapture, data: LogData, tgt: tuple, chs: tuple, target_mass_kg: float) -> None:
-    """The built-in law's setpoint and force, the momentum shares and the mode, at the
-    instants where the markers were logged with both odometries."""
-    cfg, outcome = data.config, data.outcome or {}
-    tpose, ttwist, t_rot, momentum = tgt
-    cpose, ctwist, c_rot = chs
-    closed, start = outcome.get('closed_s'), outcome.get('detumble_start_s')
-    counts = sum(data.diagnostics.get(k, np.zeros(len(data.diag_t)))
-                 for k in ('wrench_received', 'winch_received'))
-    first_external = (float(data.diag_t[np.flatnonzero(counts > 0)[0]])
-                      if np.any(counts > 0) else np.inf)
-    limits = control_limits(cfg)
-    # d_ref: the separation when the law started (between the logged instants about it)
-    d_ref = float(np.interp(start, out.t, out.separation_m)) if start is not None else 0.0
-    rows = []
+def _shares(out: PostCapture, data: LogData, tpose: np.ndarray, momentum: np.ndarray) -> None:
+    """The momentum shares at the instants where the markers (the main tether's ends) were
+    logged with both odometries."""
+    rows, zero = [], np.zeros(3)
     for k, t in enumerate(data.marker_t):
         j = int(np.searchsorted(out.t, t - SAME_INSTANT_S))
         ends = data.tethers[k]
         if ends is None or j >= len(out.t) or abs(out.t[j] - t) > SAME_INSTANT_S:
             continue
-        sense = Sense(tpose[j, :3], t_rot[j] @ ttwist[j, :3], t_rot[j] @ ttwist[j, 3:6],
-                      momentum[j], cpose[j, :3], c_rot[j] @ ctwist[j, :3],
-                      c_rot[j] @ ctwist[j, 3:6], ends[0], ends[0] - ends[1], ends[1],
-                      target_mass_kg, cfg.chaser.mass_kg, 1.0)  # torque: not drawn
-        shares = momentum_shares(sense)
-        mode = (EXTERNAL if t >= first_external else BRAKE if closed is None or t < closed
-                else DETUMBLE if start is not None and t >= start - SAME_INSTANT_S
-                else TOW_SCHEDULE)
-        if mode == DETUMBLE:
-            law = detumble_command(cfg, sense, d_ref)
-            force, setpoint = np.linalg.norm(law.force_n), law.winch_tension_n
-        elif mode == TOW_SCHEDULE:
-            force = thrust_n(t, closed + cfg.towing.delay_s, cfg.towing.ramp_s,
-                             cfg.towing.force_n)
-            setpoint = cfg.tether.tension_setpoint_n
-        else:  # the brake holds the spool (no setpoint acts), or an unknown command
-            force = 0.0 if mode == BRAKE else np.nan
-            setpoint = np.nan
-        applied = saturate_norm(np.array([force, 0.0, 0.0]), limits['max_force_n'])[0][0]
-        if np.isfinite(setpoint):
-            setpoint = saturate_setpoint(setpoint, limits)[0]
-        rows.append((t, setpoint, force, applied, shares['along_line'],
-                     shares['along_bridle_axis'], mode))
+        # momentum_shares reads the target's centre and H and the tether's ends only
+        shares = momentum_shares(Sense(tpose[j, :3], zero, zero, momentum[j], zero, zero,
+                                       zero, ends[0], zero, ends[1], 1.0, 1.0, 1.0))
+        rows.append((t, shares['along_line'], shares['along_bridle_axis']))
     if rows:
-        cols = np.array(rows).T
-        (out.law_t, out.setpoint_n, out.force_commanded_n, out.force_applied_n,
-         out.share_along_line, out.share_along_bridle_axis) = cols[:6]
-        out.mode_t, out.mode = cols[0], cols[6].astype(int)
+        out.share_t, out.share_along_line, out.share_along_bridle_axis = np.array(rows).T

@@ -20,8 +20,8 @@ from tethernet_ros.logs.writer import METADATA_RESULT
 
 MARKERS, BLOCK_STATE, BLOCK_POSES, METRICS, DIAGNOSTICS = (ifc.resolved(n) for n in (
     ifc.NET_MARKERS, ifc.BLOCK_STATE, ifc.BLOCK_POSES, ifc.METRICS, ifc.DIAGNOSTICS))
-TARGET_ODOM, CHASER_ODOM, TETHER_STATE = (ifc.resolved(n) for n in (
-    ifc.TARGET_ODOM, ifc.CHASER_ODOM, ifc.TETHER_STATE))
+TARGET_ODOM, CHASER_ODOM, TETHER_STATE, CONTROL_STATE = (ifc.resolved(n) for n in (
+    ifc.TARGET_ODOM, ifc.CHASER_ODOM, ifc.TETHER_STATE, ifc.CONTROL_STATE))
 # the numbers kept of /diagnostics' first status (the solver's); of the others (the node's
 # commands: received, rejected, clipped, timed out; not in `simulate --mcap` bags) every key
 SOLVER_NUMBERS = ('energy_j', 'real_time_factor_achieved', 'step_time_ms')
@@ -62,6 +62,9 @@ class LogData:
     tether_paid_out_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tether_rate_mps: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tether_tension_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # the control in force (~/control/state): interface.CONTROL_NAMES -> values
+    control_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    control: dict[str, np.ndarray] = field(default_factory=dict)
     outcome: dict | None = None  # the `tethernet_result` metadata record (None: not closed)
 
 
@@ -72,7 +75,8 @@ def load(path: Path) -> LogData:
     decoders = {MARKERS: decode.marker_array, BLOCK_POSES: decode.pose_array,
                 BLOCK_STATE: decode.joint_state, METRICS: decode.joint_state,
                 DIAGNOSTICS: decode.diagnostic_statuses, TARGET_ODOM: decode.odometry,
-                CHASER_ODOM: decode.odometry, TETHER_STATE: decode.joint_state}
+                CHASER_ODOM: decode.odometry, TETHER_STATE: decode.joint_state,
+                CONTROL_STATE: decode.joint_state}
     raw = defaultdict(list)
     try:
         with open(path, 'rb') as fh:
@@ -107,10 +111,12 @@ def load(path: Path) -> LogData:
     if states := raw[BLOCK_STATE]:
         data.block_speed = np.array([m.velocity for m in states])
         data.block_tension = np.array([m.effort for m in states])
-    if metrics := raw[METRICS]:
-        data.metric_t = np.array([m.time_s for m in metrics])
-        values = np.array([m.position for m in metrics])
-        data.metrics = {n: values[:, k] for k, n in enumerate(metrics[0].name)}
+    for topic, times, values in ((METRICS, 'metric_t', 'metrics'),
+                                 (CONTROL_STATE, 'control_t', 'control')):
+        if labelled := raw[topic]:  # name[k] labels position[k]
+            setattr(data, times, np.array([m.time_s for m in labelled]))
+            table = np.array([m.position for m in labelled])
+            setattr(data, values, {n: table[:, k] for k, n in enumerate(labelled[0].name)})
     if diags := raw[DIAGNOSTICS]:
         data.diag_t = np.array([t for t, _ in diags])
         # every status's values (the node's solver status, then its commands' counts)

@@ -4,7 +4,8 @@ rerun's own MCAP loader shows MarkerArray only as generic fields, so the net, bl
 closing line and main tether are converted to rerun archetypes here, on a `sim_time`
 timeline, with a default blueprint of two tabs: `deployment` (the net and its plots) and
 `post-capture` (the chaser, the tether and the target's axes and momentum, followed in 3-D,
-beside the tow's and the detumble's series: logs/post_capture.py says where each comes from).
+beside the tow's and the detumble's series, logged or derived from the logged state:
+logs/post_capture.py says which).
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from tethernet_ros.colours import CHASER_RGBA, CLOSING_RGBA, TETHER_RGBA, tension_rgba
-from tethernet_ros.logs.post_capture import MODE_NAMES, PostCapture, post_capture
+from tethernet_ros.interface import CONTROL_MODES
+from tethernet_ros.logs.post_capture import PostCapture, post_capture
 from tethernet_ros.logs.reader import LogData, load
 
 TRAIL_S = 0.5
@@ -35,24 +37,25 @@ SERIES = {  # entity path -> (source, key, label)
 
 
 DEPLOYMENT_TAB, POST_CAPTURE_TAB = 'deployment', 'post-capture'
-# entity path -> (PostCapture attribute of the times, of the values, legend); limits: constants
+# entity path -> (PostCapture attribute of the times, of the values, legend); a scalar: constant
 POST_SERIES = {
     'post/rate/rate_deg_s': ('t', 'rate_deg_s', 'target rate'),
     'post/rate/envelope_deg_s': ('t', 'envelope_deg_s', 'largest over the last 10 s'),
     'post/tension/tension_n': ('tether_t', 'tension_n', 'main tether tension'),
-    'post/tension/setpoint_n': ('law_t', 'setpoint_n', 'winch setpoint (recomputed)'),
-    'post/tension/limit_n': ('tether_t', 'tension_limit_n', 'tension limit'),
+    'post/tension/setpoint_cmd_n': ('control_t', 'setpoint_cmd_n', 'winch setpoint asked'),
+    'post/tension/setpoint_n': ('control_t', 'setpoint_n', 'winch setpoint applied'),
+    'post/tension/limit_n': ('control_t', 'tension_limit_n', 'tension limit'),
     'post/paid_out/paid_out_m': ('tether_t', 'paid_out_m', 'paid-out length'),
     'post/separation/separation_m': ('t', 'separation_m', 'chaser to target centres'),
     'post/separation/safe_distance_m': ('t', 'safe_distance_m', 'safe distance'),
-    'post/force/commanded_n': ('law_t', 'force_commanded_n', 'commanded (recomputed)'),
-    'post/force/applied_n': ('law_t', 'force_applied_n', 'applied (saturated)'),
-    'post/force/limit_n': ('law_t', 'max_force_n', 'thrust limit'),
-    'post/momentum/along_line': ('law_t', 'share_along_line', 'along the pull\'s line'),
-    'post/momentum/along_bridle_axis': ('law_t', 'share_along_bridle_axis',
+    'post/force/commanded_n': ('control_t', 'force_cmd_n', '|force| asked'),
+    'post/force/applied_n': ('control_t', 'force_n', '|force| applied (saturated)'),
+    'post/force/limit_n': ('control_t', 'max_force_n', 'force limit'),
+    'post/momentum/along_line': ('share_t', 'share_along_line', 'along the pull\'s line'),
+    'post/momentum/along_bridle_axis': ('share_t', 'share_along_bridle_axis',
                                         'along the centre-to-bridle axis'),
-    'post/mode/control': ('mode_t', 'mode', 'controller mode (' + ', '.join(
-        f'{k} {name}' for k, name in enumerate(MODE_NAMES)) + ')'),
+    'post/mode/control': ('control_t', 'mode', 'controller mode (' + ', '.join(
+        f'{k} {name}' for k, name in enumerate(CONTROL_MODES)) + ')'),
 }
 MOMENTUM_ARROW_M = 4.0  # the angular momentum's direction drawn this long from the centre
 
@@ -190,9 +193,9 @@ def send_post_capture(rec: rr.RecordingStream, data: LogData, post: PostCapture)
             rec.send_columns(path, indexes=_time(t), columns=rr.Scalars.columns(scalars=v))
     changes = np.flatnonzero(np.diff(post.mode, prepend=-1))
     if len(changes):
-        rec.send_columns('post/mode/changes', indexes=_time(post.mode_t[changes]),
+        rec.send_columns('post/mode/changes', indexes=_time(post.control_t[changes]),
                          columns=rr.TextLog.columns(
-                             text=[MODE_NAMES[m] for m in post.mode[changes]]))
+                             text=[CONTROL_MODES[m] for m in post.mode[changes]]))
     states = [k for k, s in enumerate(data.diag_state) if k == 0 or s != data.diag_state[k - 1]]
     if states:
         rec.send_columns('post/mode/run_state', indexes=_time(data.diag_t[states]),

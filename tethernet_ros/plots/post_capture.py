@@ -1,5 +1,6 @@
 """The post-capture figure of a run log: the target's rate and its envelope, the main tether's
-tension and setpoint, the separation, the chaser's thrust; from the wrap to the end."""
+tension and setpoint, the separation, the chaser's force; from the wrap to the end (the
+setpoint, the force and their limits as `~/control/state` logged them)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,8 +14,9 @@ from tethernet_ros.plots.figures import plt
 
 def post_capture_figure(post: PostCapture, outcome: dict | None, path: Path) -> Path:
     """Four panels against simulated time from the wrap (the whole log without one): rate
-    and 10 s envelope; tension, recomputed setpoint and limit; separation and the safe
-    distance; commanded and applied thrust and the thrust limit. The line's closing and the
+    and 10 s envelope; tension, the winch setpoint asked and applied, the tension limit;
+    separation and the safe distance; the chaser force asked and applied (|F|: a clipped
+    command shows as the gap between the two) and its limit. The line's closing and the
     detumble's start as vertical lines."""
     outcome = outcome or {}
     start = outcome.get('wrap_time_s') or 0.0
@@ -30,19 +32,20 @@ def post_capture_figure(post: PostCapture, outcome: dict | None, path: Path) -> 
     ax.set_ylabel('rate (deg/s)')
     ax = axes[1]
     plot(ax, post.tether_t, post.tension_n, color='tab:blue', label='main tether tension')
-    plot(ax, post.law_t, post.setpoint_n, color='tab:orange', label='winch setpoint (recomputed)')
-    ax.axhline(post.tension_limit_n, color='k', ls='--', lw=0.8, label='tension limit')
+    plot(ax, post.control_t, post.setpoint_cmd_n, color='tab:orange', ls='--',
+         label='winch setpoint asked')
+    plot(ax, post.control_t, post.setpoint_n, color='tab:orange', label='winch setpoint applied')
+    plot(ax, post.control_t, post.tension_limit_n, color='k', ls='--', label='tension limit')
     ax.set_ylabel('tension (N)')
     ax = axes[2]
     plot(ax, post.t, post.separation_m, color='tab:blue', label='chaser to target centres')
     ax.axhline(post.safe_distance_m, color='k', ls='--', lw=0.8, label='safe distance')
     ax.set_ylabel('separation (m)')
     ax = axes[3]
-    plot(ax, post.law_t, post.force_commanded_n, color='tab:orange',
-         label='commanded (recomputed)')
-    plot(ax, post.law_t, post.force_applied_n, color='tab:blue', label='applied (saturated)')
-    ax.axhline(post.max_force_n, color='k', ls='--', lw=0.8, label='thrust limit')
-    ax.set_ylabel('chaser thrust (N)')
+    plot(ax, post.control_t, post.force_cmd_n, color='tab:orange', ls='--', label='asked')
+    plot(ax, post.control_t, post.force_n, color='tab:blue', label='applied (saturated)')
+    plot(ax, post.control_t, post.max_force_n, color='k', ls='--', label='force limit')
+    ax.set_ylabel('chaser |force| (N)')
     ax.set_xlabel('simulated time (s)')
     for ax in axes:
         for key, style in (('closed_s', ':'), ('detumble_start_s', '-.')):
