@@ -241,6 +241,28 @@ def test_the_bag_layout_labels_each_metric_by_its_name(bag_messages):
         f'{len(labelled)} paths labelled as metrics, {len(on_metrics)} read on {metrics}')
 
 
+def test_the_bag_layout_reads_the_control_state_by_its_names(node_bag, bag_messages):
+    """The setpoint, the force and their limits and the mode come from `~/control/state`,
+    each path `.position[k]` labelled CONTROL_NAMES[k], as both bags name it; on the node's
+    bag the commands' clipping shows: asked 1e6 N and -5 N, applied at the limits."""
+    control = names.resolved(names.CONTROL_STATE)
+    paths = {p['value']: p['label'] for cfg in _layout('foxglove_bag.json').values()
+             for p in cfg.get('paths', []) if p['value'].startswith(control + '.')}
+    assert set(paths.values()) == set(names.CONTROL_NAMES)  # every value of the topic drawn
+    last = {}
+    for path, label in paths.items():
+        m = re.fullmatch(re.escape(control) + r'\.position\[(\d+)\]', path)
+        assert m and names.CONTROL_NAMES[int(m.group(1))] == label, path
+        for bag in (node_bag, bag_messages):
+            assert bag[control][0].name[int(m.group(1))] == label, path
+        last[label] = _evaluate(path, node_bag)[0][-1]
+    # test_views' node bag: the wrench and the setpoint sent, clipped to chaser.max_force_n
+    # along x and to tether.setpoint_min_n (the default mission's 40 N and 1 N)
+    assert (last['force_cmd_x_n'], last['force_x_n'], last['max_force_n']) == (1e6, 40.0, 40.0)
+    assert (last['winch_setpoint_cmd_n'], last['winch_setpoint_n']) == (-5.0, 1.0)
+    assert names.CONTROL_MODES[int(last['mode'])] == 'external'
+
+
 def test_the_live_layout_names_only_the_live_views_channels():
     from tethernet_ros.capture.run import CaptureRun
     from tethernet_ros.config import load_config
