@@ -280,7 +280,7 @@ def test_a_clipped_force_shows_asked_above_applied(tmp_path, drawn):
     control = _control(_decoded(bag))
     clipped = [(t, c) for t, c in control if c['asked_n'] > CLIPPED_LIMIT_N]
     assert len(clipped) > 10  # the law's 0.8 s
-    for t, c in clipped:
+    for _, c in clipped:
         assert c['applied_n'] == pytest.approx(CLIPPED_LIMIT_N, rel=1e-12)
     rp.replay(bag, save=tmp_path / 'run.rrd')
     rec, _ = _rrd(tmp_path / 'run.rrd')
