@@ -141,6 +141,7 @@ def node_bag(tmp_path_factory):
     from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Float64
     from std_srvs.srv import Trigger
+
     from ros_harness import NODE_START_S, Client, NodeProcess, fresh_domain_id
 
     logs = tmp_path_factory.mktemp('node_log')
