@@ -5,6 +5,7 @@ import asyncio
 import base64
 import json
 import math
+import re
 import struct
 import tempfile
 import threading
@@ -41,7 +42,7 @@ from tethernet_ros.interface import (
 from tethernet_ros.live.streamer import TRANSFORMS_TOPIC
 
 from conftest import CONFIG_DIR
-from ros_harness import Client, GncExampleProcess, NodeProcess, fresh_domain_id
+from ros_harness import Client, GncExampleProcess, NodeProcess, diagnostic_values, fresh_domain_id
 
 MISSION = CONFIG_DIR / 'default.yaml'
 STATE_TOPICS = [resolved(t) for t in (TARGET_ODOM, CHASER_ODOM, TETHER_STATE,
@@ -294,12 +295,20 @@ def _check_the_sensor(bag: dict) -> None:
 
 # -- robustness ---------------------------------------------------------------------------------
 
+BURST = 40  # bad commands sent at once, five at a time: dozens within one 2 s warning throttle
+# the node's warning for a refused command: its wall-clock stamp and the refusals so far
+WARNED = re.compile(r'\[WARN\] \[(\d+\.\d+)\] \[tethernet_capture\]: .*\((\d+) refused so far\)')
+
+
+def _sim_time_s(diag) -> float:
+    return float(diagnostic_values(diag)['sim_time_s'])
+
+
 def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_counting():
     node = Node('node.diagnostics_rate_hz:=20.0')
     try:
         c = node.client
-        diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
-        clock = c.subscribe(Clock, CLOCK)
+        diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)  # (only it: the client keeps up)
         node.send_wrench('launcher', (1.0, 0.0, 0.0))  # before launch: refused
         # a topic and a service are separate channels: the launch must wait until the node
         # has taken that wrench, or under load the launch can overtake it
@@ -314,40 +323,70 @@ def test_bad_commands_and_a_10_khz_flood_leave_the_node_alive_stepping_and_count
         node.send_wrench('launcher', (500.0, 0.0, 0.0))  # beyond chaser.max_force_n
         node.send_winch(1e4)                            # beyond the setpoint range
 
-        def counted(m):
-            return next((_commands(d) for d in reversed(m)
-                         if int(_commands(d)['winch_received']) >= 2
-                         and int(_commands(d)['wrench_received']) >= 5), None)
-        before = diag.wait_for(counted, timeout=30.0)
+        def counted(wrenches):
+            return lambda m: next((_commands(d) for d in reversed(m)
+                                   if int(_commands(d)['winch_received']) >= 2
+                                   and int(_commands(d)['wrench_received']) >= wrenches), None)
+        before = diag.wait_for(counted(5), timeout=30.0)
         assert before['rejected_state'] == '1' and before['rejected_not_finite'] == '3'
         assert before['rejected_frame'] == '1' and before['force_clipped'] == '1'
         assert before['winch_clipped'] == '1'
-        # the flood: 10 000 valid wrenches at 10 kHz (paced on the clock, not slept)
+        # dozens of bad commands at once, five at a time: each five sent once the node has
+        # taken the last (a node behind its real-time factor takes commands slowly, and the
+        # subscription's depth of 10 would drop some); each is refused and counted
+        start = time.perf_counter()
+        for k in range(0, BURST, 5):
+            for j in range(k, k + 5):
+                node.send_wrench('base_link' if j % 2 else 'launcher', (math.nan, 0.0, 0.0))
+            burst = diag.wait_for(counted(5 + k + 5), timeout=30.0)
+        burst_s = time.perf_counter() - start  # the node refused them all within it
+        assert int(burst['rejected']) == int(before['rejected']) + BURST
+        # the flood: 20 000 valid wrenches at 10 kHz (paced on the clock, not slept), 2 s: some
+        # 40 diagnostics periods, of which the client receives a few while it floods
         msg = WrenchStamped()
         msg.header.frame_id = 'launcher'
         msg.wrench.force.y = 1.0
+        n_diag = len(diag.messages)
         start, sent = time.perf_counter(), 0
-        while sent < 10_000:
+        while sent < 20_000:
             if time.perf_counter() >= start + sent * 1e-4:
                 node.wrench.publish(msg)
                 sent += 1
+            else:  # the GIL to the client's executor between publishes: it receives meanwhile
+                time.sleep(0)
         flood_s = time.perf_counter() - start
-        n, t_flood = len(clock.messages), _t(clock.latest())
-        # alive and stepping: the clock goes on after the flood
-        later = _t(clock.wait_for(lambda m: len(m) > n and _t(m[-1]) > t_flood + 0.5 and m[-1],
-                                  timeout=30.0))
+        # diagnostics received during the flood, published once the node had taken some of
+        # its wrenches: the node's own view of the flood's window
+        taken = int(burst['wrench_received'])
+        window = [d for d in diag.messages[n_diag:]
+                  if int(_commands(d)['wrench_received']) > taken]
+        print(f'flood: {sent} sent in {flood_s:.3f} s; {len(window)} diagnostics in it, '
+              f'simulated time {[_sim_time_s(d) for d in window[::max(1, len(window) // 5)]]}')
+        # the flood's rate: the pacing holds 10 kHz while a publish costs under 100 us (about
+        # 20 us measured); at half of it, it is still 50 commands per 100 Hz control period
+        assert sent / flood_s > 5e3, flood_s
+        # the node stepped through it: simulated time moved between two of its diagnostics
+        assert len(window) >= 2, len(window)
+        assert _sim_time_s(window[-1]) > _sim_time_s(window[0]), [_sim_time_s(d) for d in window]
+        # alive and stepping after it
+        t_flood = _sim_time_s(window[-1])
+        after = _commands(diag.wait_for(lambda m: _sim_time_s(m[-1]) > t_flood + 0.5 and m[-1],
+                                        timeout=30.0))
         assert node.process.proc.poll() is None
-        after = diag.wait_for(lambda m: next(
-            (_commands(d) for d in reversed(m) if _t(d) >= later), None))
-        received = int(after['wrench_received']) - int(before['wrench_received'])
-        assert after['rejected'] == before['rejected']  # the flood's commands were all valid
-        assert received > 0
-        print(f'flood: {sent} sent in {flood_s:.2f} s, {received} taken (the rest dropped by '
-              'the subscription\'s depth of 10)')
+        assert after['rejected'] == burst['rejected']  # the flood's commands were all valid
+        print(f'{int(after["wrench_received"]) - taken} of the flood taken (the rest dropped '
+              'by the subscription\'s depth of 10)')
     finally:
         node.close()
-    out = node.process.output()
-    assert 'refused' in out and out.count('refused so far') < 6  # throttled warnings
+    # the refusals' warnings are throttled (ros/node.py: at most one every 2 s): successive
+    # ones at least 2 s apart on the node's own stamps, less 0.1 s for a loaded machine
+    # preempting the node between the throttle's check and the stamp
+    warned = [(float(at), int(n)) for at, n in WARNED.findall(node.process.output())]
+    assert warned and np.all(np.diff([at for at, _ in warned]) > 2.0 - 0.1), warned
+    # the burst's refusals (the 6th to the 45th) came within burst_s (under 2 s unloaded): as
+    # many warnings as 2 s periods begun in it
+    in_burst = [n for _, n in warned if n > int(before['rejected'])]
+    assert len(in_burst) <= 1 + burst_s / (2.0 - 0.1), (warned, burst_s)
 
 
 # -- the example GNC node ------------------------------------------------------------------------
