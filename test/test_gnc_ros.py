@@ -176,6 +176,7 @@ def test_lockstep_publishes_state_when_stepped_and_answers_when_done(lockstep):
     lines = {name: c.subscribe(JointState, resolved(name))
              for name in (TETHER_STATE, CLOSING_LINE_STATE)}
     clock = c.subscribe(Clock, CLOCK)
+    diag = c.subscribe(DiagnosticArray, DIAGNOSTICS)
     refused = lockstep.trigger(STEP)
     assert not refused.success and 'launch' in refused.message
     assert lockstep.trigger(LAUNCH).success
@@ -202,6 +203,14 @@ def test_lockstep_publishes_state_when_stepped_and_answers_when_done(lockstep):
     assert chaser.twist.twist.linear.x < 0.0  # the launch recoil, in body axes
     tether = lines[TETHER_STATE].messages[-1]
     assert tether.name == ['main_tether'] and tether.position[0] > 0.0
+    # no step, no time: over two diagnostics periods without a step (three more diagnostics:
+    # the first may have left before the answer), nothing is stamped later than t1 and the
+    # node's own diagnostics say t1
+    n_diag = len(diag.messages)
+    quiet = diag.wait_for(lambda m: len(m) >= n_diag + 3 and m[-1])
+    for collector in (clock, *odom.values(), *lines.values()):
+        assert max(_t(x) for x in collector.messages) <= t1 + 1e-6  # t1 to the microsecond
+    assert _sim_time_s(quiet) == pytest.approx(t1, abs=1e-4)  # printed to 0.1 ms
 
 
 def test_commands_are_checked_counted_and_time_out(lockstep):
