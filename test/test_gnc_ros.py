@@ -235,28 +235,61 @@ def test_commands_are_checked_counted_and_time_out(lockstep):
 
 # -- bit-identical lockstep runs ---------------------------------------------------------------
 
-def _scripted_run(results: dict, key: str) -> None:
-    """A lockstep run driven by a fixed command sequence: 70 steps of 10 periods (7.3 s:
-    deployment, closing, and the winch in tension control at the end)."""
-    node = Node('node.lockstep:=true', 'node.step_periods:=10', 'solver.duration_s:=20.0',
-                'sensors.enabled:=true')
+STEPS, STEP_PERIODS = 70, 10
+# the sensor's biases raised to ten times its white noise (std per axis; config/default.yaml has
+# 0.05 m, 0.01 rad, 0.01 m/s, 0.002 rad/s of noise), so that each is seen beyond the noise of
+# a 70-sample mean (_check_the_sensor); the noise stays the mission's
+SENSOR_BIAS = {'position_bias_m': 0.5, 'attitude_bias_rad': 0.1, 'velocity_bias_mps': 0.1,
+               'rate_bias_rad_s': 0.02}
+SCRIPTED = ('node.lockstep:=true', f'node.step_periods:={STEP_PERIODS}',
+            'solver.duration_s:=20.0', 'sensors.enabled:=true', 'node.diagnostics_rate_hz:=20.0',
+            *(f'sensors.{k}:={v}' for k, v in SENSOR_BIAS.items()))
+
+
+def _script(k: int) -> tuple[tuple | None, float]:
+    """Step k's commands: a wrench (frame, force, torque) or None, and a winch setpoint (N)."""
+    wrench = (('launcher', (0.0, 4.0 * math.sin(0.1 * k), 2.0), (0.0, 0.0, 0.5)) if k % 3 == 0
+              else ('chaser', (0.0, 0.0, 3.0), (0.2, 0.0, 0.0)) if k % 3 == 1 else None)
+    return wrench, 8.0 + 4.0 * math.cos(0.2 * k)
+
+
+def _scripted_run(results: dict, key: str, commanded: bool = True) -> None:
+    """A lockstep run of STEPS steps of STEP_PERIODS periods (7.3 s: deployment, closing, and
+    the winch in tension control at the end), driven by _script (or by nothing). A topic and
+    a service are separate channels: before each step the node's diagnostics show every
+    command sent received, so the step takes them all."""
+    node = Node(*SCRIPTED)
+    diag = node.client.subscribe(DiagnosticArray, DIAGNOSTICS)
+    sent = {'wrench_received': 0, 'winch_received': 0}
+
+    def received(m):
+        return m and all(int(_commands(m[-1])[c]) >= n for c, n in sent.items())
     try:
         assert node.trigger(LAUNCH).success
-        for k in range(70):
-            if k % 3 == 0:
-                node.send_wrench('launcher', (0.0, 4.0 * math.sin(0.1 * k), 2.0), (0.0, 0.0, 0.5))
-            elif k % 3 == 1:
-                node.send_wrench('chaser', (0.0, 0.0, 3.0), (0.2, 0.0, 0.0))
-            node.send_winch(8.0 + 4.0 * math.cos(0.2 * k))
+        for k in range(STEPS):
+            if commanded:
+                wrench, winch_n = _script(k)
+                if wrench is not None:
+                    node.send_wrench(*wrench)
+                    sent['wrench_received'] += 1
+                node.send_winch(winch_n)
+                sent['winch_received'] += 1
+                diag.wait_for(received)
             assert node.trigger(STEP).success
     finally:
         node.close()
     results[key] = node.bag()
 
 
+def _y_m(bag: dict) -> float:
+    """The chaser's last position y (m, launcher frame)."""
+    return bag[resolved(CHASER_ODOM)][-1][1][2][0][0][1]
+
+
 def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
     results: dict = {}
-    runs = [threading.Thread(target=_scripted_run, args=(results, k)) for k in 'ab']
+    runs = [threading.Thread(target=_scripted_run, args=(results, k, k != 'none'))
+            for k in ('a', 'b', 'none')]
     for r in runs:
         r.start()
     for r in runs:
@@ -268,38 +301,103 @@ def test_two_lockstep_runs_with_the_same_commands_give_bit_identical_bags():
     for topic in compared:
         assert len(a[topic]) > 0, topic
         assert _bits(a[topic]) == _bits(b[topic]), topic  # every stamp and value, exactly
-    assert len(a[resolved(WINCH_TENSION)]) == 70  # every command received is in the bag
+    assert len(a[resolved(WINCH_TENSION)]) == STEPS  # every command received is in the bag
     assert len(a[resolved(CHASER_WRENCH)]) == 47
-    # the commands acted: the chaser moved sideways (y), which the mission never does
     (sec, nanosec), _ = a[resolved(CHASER_ODOM)][-1][1][0]
-    assert sec + 1e-9 * nanosec == pytest.approx(700 * 0.0104, rel=0.01)
-    metrics = dict(zip(*a[resolved('~/metrics')][-1][1][1:3]))
-    assert metrics['closed'] == 1.0  # the winch took the setpoints at the end
-    assert abs(a[resolved(CHASER_ODOM)][-1][1][2][0][0][1]) > 1e-3  # chaser position y
+    assert sec + 1e-9 * nanosec == pytest.approx(STEPS * STEP_PERIODS * 0.0104, rel=0.01)
+    _check_the_winch_took_the_setpoints(a)
+    # the wrenches acted: the launcher-frame force y (4 sin(0.1 k) N on the 500 kg chaser for
+    # every third step of 0.1043 s) moves a free body 18.2 mm sideways by the end (summed by
+    # hand from _script); against the run without commands (whose y is not 0: the net and the
+    # tether pull sideways too). Within 10 %: the tether's lateral pull on the offset (about
+    # T / L = 10 N / 40 m per m) changes it by (T / (L m)) t^2 / 2, under 3 %, and the
+    # chaser-frame force tilts into y by the chaser's roll (under 0.02 rad: 0.06 N of 3 N)
+    assert _y_m(a) - _y_m(results['none']) == pytest.approx(0.0182, rel=0.1)  # 17.6 mm measured
     _check_the_sensor(a)
 
 
+def _check_the_winch_took_the_setpoints(bag: dict) -> None:
+    """Once the line has closed, the main tether's paid-out rate is the winch's law about the
+    setpoint the step was commanded (docs/gnc.md: winch_speed clip((T - T_set) / T_set, -1, 1),
+    the rest length's rate that speed over 1 + T / EA), to rounding: not the mission's 10 N,
+    not the built-in controller's."""
+    from tethernet_ros.config import load_config
+    cfg = load_config(MISSION).tether
+    ea_n = cfg.modulus_pa * math.pi * cfg.diameter_m ** 2 / 4
+    setpoints = bag[resolved(WINCH_TENSION)]  # (the time it arrived: the step's start, value)
+    closed = [log_ns for log_ns, m in bag[resolved('~/metrics')]
+              if dict(zip(m[1], m[2]))['closed'] == 1.0]
+    checked = 0
+    for log_ns, m in bag[resolved(TETHER_STATE)]:
+        if log_ns <= closed[0]:  # the closing period itself ended on the brake
+            continue
+        set_n = [value for ns, (value,) in setpoints if ns < log_ns][-1]
+        tension_n, rate_mps = m[4][0], m[3][0]
+        assert tension_n < cfg.tension_limit_n  # not slipping
+        law = cfg.winch_speed_mps * min(1.0, max(-1.0, (tension_n - set_n) / set_n))
+        assert rate_mps == pytest.approx(law / (1.0 + tension_n / ea_n), abs=1e-9), log_ns
+        checked += 1
+    # the line closes at 5.28 s: 195 of the 700 periods are in tension control
+    assert checked > 150
+
+
+def _rotation(q) -> np.ndarray:
+    """The rotation matrix of quaternion q (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def _check_the_sensor(bag: dict) -> None:
-    """sensors.*: at 10 Hz, 0.1 s late, noisy around the truth (0.05 m white, 0.02 m bias)."""
+    """sensors.*: every 10 periods (10 Hz), 0.1 s late, around the truth by the run's biases
+    (SENSOR_BIAS, drawn once) plus the mission's white noise."""
+    from scipy.spatial.transform import Rotation
+
+    from tethernet_ros.config import load_config
+    cfg = load_config(MISSION, [f'sensors.{k}={v}' for k, v in SENSOR_BIAS.items()])
+    s = cfg.sensors
     measured = bag[resolved(TARGET_RELATIVE)]
-    truth = {m[0][0]: (m[2][0][0], m[2][0][1]) for _, m in bag[resolved(TARGET_ODOM)]}
-    chaser = {m[0][0]: (m[2][0][0], m[2][0][1]) for _, m in bag[resolved(CHASER_ODOM)]}
-    assert 65 <= len(measured) <= 75  # 7.3 s at 10 Hz
+    truth = {m[0][0]: (m[2][0], m[3][0]) for _, m in bag[resolved(TARGET_ODOM)]}
+    chaser = {m[0][0]: (m[2][0], m[3][0]) for _, m in bag[resolved(CHASER_ODOM)]}
+    clock_ns = [ns for ns, _ in bag[CLOCK]]
+    period_s = (clock_ns[1] - clock_ns[0]) * 1e-9  # one control period (0.0104 s)
+    # a sample every round(1 / (10 Hz * period)) = 10 periods from t = 0 (periods 0 to 690;
+    # the one at 700 is not out by the end)
+    assert len(measured) == STEPS * STEP_PERIODS // 10
     errors = []
     for log_ns, m in measured:
         (sec, nanosec), frame = m[0]
         assert (frame, m[1]) == ('chaser', 'target')
-        assert 0.1 <= (log_ns - (sec * 10**9 + nanosec)) * 1e-9 < 0.1 + 0.011  # its latency
-        (p_t, _), (p_c, q_c) = truth[(sec, nanosec)], chaser[(sec, nanosec)]
-        x, y, z, w = q_c
-        r_c = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-        expected = r_c.T @ (np.array(p_t) - np.array(p_c))
-        errors.append(np.array(m[2][0][0]) - expected)
-        assert m[2][1][0] == pytest.approx(0.05 ** 2)  # the covariance: the noise's variance
-    spread = np.std(errors, axis=0)
-    assert np.all((0.03 < spread) & (spread < 0.08)), spread  # 0.05 m white noise per axis
+        # its latency: published at the first period end at least latency_s after its stamp
+        assert s.latency_s <= (log_ns - (sec * 10**9 + nanosec)) * 1e-9 < s.latency_s + period_s
+        ((p_t, q_t), (v_t, w_t)), ((p_c, q_c), (v_c, _)) = truth[(sec, nanosec)], \
+            chaser[(sec, nanosec)]
+        r_c, r_t = _rotation(q_c), _rotation(q_t)
+        (p, q), (v, w) = m[2][0], m[3][0]
+        attitude = (Rotation.from_quat(q) * (Rotation.from_quat(q_c).inv()
+                                             * Rotation.from_quat(q_t)).inv()).as_rotvec()
+        errors.append(np.concatenate([
+            np.array(p) - r_c.T @ (np.array(p_t) - np.array(p_c)), attitude,
+            np.array(v) - r_c.T @ (r_t @ np.array(v_t) - r_c @ np.array(v_c)),
+            np.array(w) - np.array(w_t)]))
+        assert m[2][1][0] == pytest.approx(s.position_noise_m ** 2)  # the white noise's variance
+    errors = np.array(errors)
+    noise = np.repeat([s.position_noise_m, s.attitude_noise_rad, s.velocity_noise_mps,
+                       s.rate_noise_rad_s], 3)
+    # the biases as the sensor draws them (sensing.RelativeSensor: seeded by run.seed and
+    # sensors.seed, the first 12 normals, per axis: position, attitude, velocity, rate)
+    bias = np.random.default_rng([cfg.run.seed, s.seed]).normal(0.0, 1.0, 12) * np.repeat(
+        [s.position_bias_m, s.attitude_bias_rad, s.velocity_bias_mps, s.rate_bias_rad_s], 3)
+    n = len(errors)
+    # the mean error is the bias: the mean of n white samples has std sigma / sqrt(n), 4 of it
+    # (6e-5 per axis to fail by chance); each bias is many times that (SENSOR_BIAS)
+    assert np.all(np.abs(errors.mean(axis=0) - bias) < 4 * noise / math.sqrt(n)), \
+        (errors.mean(axis=0), bias)
+    # the spread is the white noise: a sample std of n = 70 has a relative std 1 / sqrt(2 n)
+    # = 8.5 %, and +-40 % is over 4.5 of it
+    spread = errors.std(axis=0)
+    assert np.all((0.6 * noise < spread) & (spread < 1.4 * noise)), spread / noise
 
 
 # -- robustness ---------------------------------------------------------------------------------
