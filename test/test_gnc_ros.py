@@ -548,10 +548,27 @@ def test_the_example_gnc_node_takes_the_spin_out_faster_than_no_control():
     rate_gnc = gnc[gnc[:, 0] >= window, 1].max()
     print(f'largest target rate over {window:g}-{SPAN_S:g} s: no control {rate_none:.2f} '
           f'deg/s, example GNC node {rate_gnc:.2f} deg/s (from 15)')
-    assert rate_gnc < 0.8 * rate_none
-    # it flew through the interface: its commands are in the bag, and none were refused
-    assert len(results['gnc'][resolved(CHASER_WRENCH)]) > 1000
+    # docs/gnc.md measured 15.5 deg/s without control (a lockstep run without commands:
+    # the same on every run) and 1.4 deg/s with the example node, a ratio of 0.09; the same
+    # law offline stays within 1.4-2.3 deg/s from 20 s on, 2.3 / 15.5 = 0.15 < 0.2
+    assert rate_none == pytest.approx(15.5, abs=0.05)
+    assert rate_gnc < 0.2 * rate_none
+    # it flew through the interface: its commands are in the bag, every one taken (the bag's
+    # last diagnostics, at the run's end: as many received as the bag holds, none refused)
+    gnc_bag = results['gnc']
+    assert len(gnc_bag[resolved(CHASER_WRENCH)]) > 1000
+    counts = _commands_in_bag(gnc_bag[DIAGNOSTICS][-1][1])
+    assert int(counts['wrench_received']) == len(gnc_bag[resolved(CHASER_WRENCH)])
+    assert int(counts['winch_received']) == len(gnc_bag[resolved(WINCH_TENSION)])
+    assert counts['rejected'] == '0', counts['last_rejection']
     assert resolved(CHASER_WRENCH) not in results['none']
+
+
+def _commands_in_bag(diag) -> dict:
+    """The commands status of a _plain DiagnosticArray from a bag: its key-values."""
+    _, statuses = diag
+    (values,) = [s[4] for s in statuses if s[1].endswith('commands')]
+    return dict(values)
 
 
 # -- the live view's frame transforms ------------------------------------------------------------
