@@ -1,0 +1,212 @@
+"""capture_node's stepping: one loop for lockstep, paced and as-fast-as-possible runs.
+
+A mixin of CaptureNode (ros/node.py), beside ros/publishing.py. The timer's tick steps the run
+at node.real_time_factor (paced by ros/pacer.py; 0: as fast as it can for FAST_TICK_S a tick);
+in lockstep only `~/step` moves it, node.step_periods control periods at a time. Each way goes
+through `_step_loop`: control period by control period (a chunk ends at the next record
+instant), the commands received taken and updated before each, the state noted after it.
+
+The run's lock (RunLock) is held by the tick and by every service; a service asking for it
+makes a tick in flight stop at its next control period (the steps it owed are carried over by
+the pacer), so a service waits for one control period's stepping, never a whole tick.
+Parameter changes are checked by the on-set callback (another callback group) and queued;
+they take effect under the lock, between ticks and before a service acts.
+"""
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+
+from tethernet_ros import interface as names
+from tethernet_ros.capture.run import DIVERGED
+from tethernet_ros.errors import ConfigError
+from tethernet_ros.ros.pacer import FAST_TICK_S
+
+
+class RunLock:
+    """The run's lock; `urgent()` (services) counts the waiters a tick in flight yields to."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._count = threading.Lock()
+        self.waiting = 0
+
+    def __enter__(self):
+        self._lock.acquire()
+
+    def __exit__(self, *exc):
+        self._lock.release()
+
+    @contextlib.contextmanager
+    def urgent(self):
+        """Held as by `with`, but counted in `waiting` until acquired."""
+        with self._count:
+            self.waiting += 1
+        try:
+            self._lock.acquire()
+        finally:
+            with self._count:
+                self.waiting -= 1
+        try:
+            yield
+        finally:
+            self._lock.release()
+
+
+def take_delivered(sub):
+    """The messages the middleware has delivered to `sub` and the executor not yet taken.
+
+    rclpy has no public `take` (rclcpp has Subscription::take); `rclpy.wait_for_message`
+    itself drains through this internal, `sub.handle.take_message(type, raw)`, which returns
+    (message, info) or None. test_node.py::test_lockstep_drains_through_rclpy_take_message
+    fails if that changes."""
+    with sub.handle:
+        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            yield taken[0]
+
+
+class Stepping:
+    """The tick, `~/step`, the stepping loop, the commands' update, parameters between ticks."""
+
+    def _tick(self) -> None:
+        if not rclpy.ok(context=self.context) or self._lock.waiting:
+            return  # shutting down, or a service waits for the run: it goes first
+        with self._lock:
+            self._apply_parameters()
+            self._take_commands()
+            now = time.perf_counter()
+            if self.cfg.node.lockstep:  # only ~/step moves the run, and publishes its topics
+                if self._due('diagnostics', self.cfg.node.diagnostics_rate_hz, now, False):
+                    self._emit(self.pub_diag, self._diagnostics(self.run.time_s))
+                return
+            if self.run.running:
+                self._advance(now)
+            self._publish_due(now)
+
+    def _advance(self, now: float) -> None:
+        """A tick's stepping: the steps the pacer owes, or FAST_TICK_S of them at factor 0."""
+        run, node_cfg = self.run, self.cfg.node
+        factor, period = node_cfg.real_time_factor, 1.0 / node_cfg.step_rate_hz
+        if factor > 0:
+            n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
+            if n_steps == 0:
+                return
+            taken, stepping = self._step_loop(steps=n_steps, publish=False, yielding=True)
+        else:  # as fast as it can: messages due between record intervals, /clock once a tick
+            taken, stepping = self._step_loop(deadline=now + FAST_TICK_S, clock=False,
+                                              yielding=True)
+        if run.state != DIVERGED:
+            self.pacer.took(now, taken, stepping, run.time_s, factor, period, run.solver.dt_s)
+        self._end_if_over()
+
+    def _step_loop(self, *, steps: int | None = None, periods: int | None = None,
+                   deadline: float | None = None, publish: bool = True, clock: bool = True,
+                   yielding: bool = False) -> tuple[int, float]:
+        """Step control period by control period until `steps` steps or `periods` periods
+        are taken, the wall clock passes `deadline`, the run stops, or (if `yielding`) a
+        service waits for the lock. After each period the state is noted and, if `publish`,
+        the messages due go out (/clock with them if `clock`). Returns the steps taken and
+        the wall time (s) spent stepping."""
+        run, s = self.run, self.run.solver
+        taken, done, stepping = 0, 0, 0.0
+        while run.running:
+            if ((steps is not None and taken >= steps) or (periods is not None and done >= periods)
+                    or (deadline is not None and time.perf_counter() >= deadline)
+                    or (yielding and self._lock.waiting)):
+                break
+            chunk = run.stride - s.steps % run.stride
+            if steps is not None:
+                chunk = min(chunk, steps - taken)
+            self._take_commands()
+            start = time.perf_counter()
+            self._control()
+            taken += run.advance(chunk)
+            spent = time.perf_counter() - start
+            stepping += spent
+            self._wall['solver'] += spent
+            done += 1
+            self._note_state()
+            if publish:
+                self._publish_due(time.perf_counter(), clock=clock)
+        return taken, stepping
+
+    def _end_if_over(self) -> None:
+        """Once the run is over (finished or diverged): everything once more, the log closed."""
+        run = self.run
+        if run.state == DIVERGED or run.finished:
+            if run.state == DIVERGED:
+                self.get_logger().error(f'run stopped: {run.error}; call {names.RESET}')
+            self._publish_all(force=True)
+            self.close_log()
+
+    def _control(self) -> None:
+        """At a control period: commands timed out, a body-frame wrench re-resolved."""
+        if self.run.running:
+            n = self.cfg.node
+            self.commands.update(self.run, n.command_timeout_s, n.command_fallback,
+                                 self._chaser_rotation())
+
+    # -- lockstep -------------------------------------------------------------------------
+    def _on_step(self, request, response):
+        """Lockstep: advance node.step_periods control periods, publish, then answer. In the
+        command subscriptions' group: every command delivered before it is taken first, in
+        the order sent (their callbacks queue them; the loop takes the queue)."""
+        if self.cfg.node.lockstep:
+            for sub in self._command_subs:
+                for data in take_delivered(sub):
+                    sub.callback(data)
+        with self._locked():
+            run, periods = self.run, self.cfg.node.step_periods
+            why = ('node.lockstep is false: the node steps on its own' if not self.cfg.node.lockstep
+                   else '' if run.running
+                   else f'nothing to step in state "{run.state}"' + (
+                       ' (paused)' if run.paused else ' (run finished)' if run.finished
+                       else f'; call {names.LAUNCH} first' if run.state == 'idle' else ''))
+            if why:
+                response.success, response.message = False, f'step refused: {why}'
+                return response
+            taken, _ = self._step_loop(periods=periods)
+            self._end_if_over()
+            response.success = run.state != DIVERGED
+            response.message = (f'{run.error}' if not response.success else
+                                f't = {run.time_s:.6f} s after {taken} steps'
+                                + (f', run finished ({run.state})' if run.finished else ''))
+        return response
+
+    # -- parameters -----------------------------------------------------------------------
+    def _locked(self):
+        """For a service: the run's lock (a tick in flight yields), parameters applied."""
+        @contextlib.contextmanager
+        def held():
+            with self._lock.urgent():
+                self._apply_parameters()
+                yield
+        return held()
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """Check a change against the configuration it will make, and queue it."""
+        with self._params_lock:
+            cfg, rate, lockstep = self._pending or (self.cfg, False, False)
+            try:
+                changed = cfg.replace(**{p.name: p.value for p in params})
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self._pending = (changed, rate or any(p.name == 'node.step_rate_hz' for p in params),
+                             lockstep or any(p.name == 'node.lockstep' for p in params))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self) -> None:
+        """The queued parameter changes, applied (with the run's lock held)."""
+        with self._params_lock:
+            pending, self._pending = self._pending, None
+        if pending is None:
+            return
+        self.cfg, rate, lockstep = pending
+        if rate:
+            self._timer.timer_period_ns = int(1e9 / self.cfg.node.step_rate_hz)
+        if lockstep:
+            self.pacer.restart()  # leaving lockstep: no wall time is owed for the steps
