@@ -62,8 +62,7 @@ def take_delivered(sub):
 
     rclpy has no public `take` (rclcpp has Subscription::take); `rclpy.wait_for_message`
     itself drains through this internal, `sub.handle.take_message(type, raw)`, which returns
-    (message, info) or None. test_node.py::test_lockstep_drains_through_rclpy_take_message
-    fails if that changes."""
+    (message, info) or None. test_node_stepping.py fails if that changes."""
     with sub.handle:
         while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
             yield taken[0]

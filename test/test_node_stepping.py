@@ -1,0 +1,88 @@
+"""capture_node in this process, not spun (its callbacks called as the executor calls them):
+parameter changes wait for the next tick; lockstep's `~/step` takes the commands already
+delivered through rclpy's internal take (ros/stepping.py)."""
+import time
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from tethernet_ros.interface import WINCH_TENSION, resolved
+from tethernet_ros.ros.node import CaptureNode
+from tethernet_ros.ros.publishing import RELIABLE
+from tethernet_ros.ros.stepping import take_delivered
+
+from ros_harness import claimed_domain
+
+# how long a message published in this process may take to reach a subscription of it (a
+# failure deadline: delivery is a few ms; discovery took up to 2.7 s, docs: ECOSYSTEM)
+DELIVERY_S = 15.0
+POLL_S = 0.01  # rclpy has no public event for "delivered, not yet taken": polled
+
+
+@pytest.fixture
+def node(tmp_path):
+    with claimed_domain() as domain:
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain,
+                   args=['--ros-args', '-p', f'log.directory:={tmp_path}'])
+        n = CaptureNode(context=context)
+        yield n
+        n.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _poll(what, timeout: float = DELIVERY_S):
+    deadline = time.monotonic() + timeout
+    while not (value := what()) and time.monotonic() < deadline:
+        time.sleep(POLL_S)
+    assert value, f'not within {timeout} s'
+    return value
+
+
+def test_parameter_changes_are_checked_at_once_and_applied_at_the_next_tick(node):
+    """The on-set callback runs in another callback group than the tick: it only checks and
+    queues; the configuration, the timer's period and the pacer change under the run's lock."""
+    before, period_ns = node.cfg, node._timer.timer_period_ns
+    node.pacer.last_wall_s = 1.0  # as after a tick: the lockstep change restarts the pacer
+    results = node.set_parameters([Parameter('node.step_rate_hz', value=50.0),
+                                   Parameter('node.real_time_factor', value=1.5),
+                                   Parameter('node.lockstep', value=True)])
+    assert all(r.successful for r in results)
+    assert node.cfg is before and node._timer.timer_period_ns == period_ns
+    assert node.pacer.last_wall_s == 1.0
+    node._tick()
+    n = node.cfg.node
+    assert (n.step_rate_hz, n.real_time_factor, n.lockstep) == (50.0, 1.5, True)
+    assert node._timer.timer_period_ns == 20_000_000  # 1 / 50 Hz
+    assert node.pacer.last_wall_s is None
+
+
+def test_lockstep_takes_delivered_commands_through_rclpy_take_message(node):
+    """Rclpy has no public take: take_delivered drains a subscription through
+    `sub.handle.take_message`; if rclpy changes it, this fails."""
+    node.set_parameters([Parameter('node.lockstep', value=True)])
+    node._tick()
+    sender = rclpy.create_node('tethernet_test_sender', context=node.context)
+    try:
+        pub = sender.create_publisher(Float64, resolved(WINCH_TENSION), RELIABLE)
+        sub = next(s for s in node._command_subs if s.topic_name == resolved(WINCH_TENSION))
+        _poll(lambda: pub.get_subscription_count())
+        pub.publish(Float64(data=12.5))
+        taken = _poll(lambda: list(take_delivered(sub)))
+        assert [deserialize_message(data, Float64).data for data in taken] == [12.5]
+        # ~/step (the run idle: refused) first takes what was delivered into the node's queue
+        pub.publish(Float64(data=7.0))
+
+        def stepped():
+            answer = node._on_step(Trigger.Request(), Trigger.Response())
+            return node._queued and answer
+        answer = _poll(stepped)
+        assert not answer.success and 'launch' in answer.message
+        assert [(topic, deserialize_message(data, Float64).data)
+                for topic, data in node._queued] == [(WINCH_TENSION, 7.0)]
+    finally:
+        sender.destroy_node()
