@@ -174,7 +174,7 @@ def diagnostic_values(diag) -> dict:
 
 def transitions(diag) -> list[tuple[float, str]]:
     """(simulated time, state) of every state the run has been in since its last reset, as
-    a /diagnostics message lists them (ros/node.py: `transitions`)."""
+    a /diagnostics message lists them (ros/publishing.py: `transitions`)."""
     history = diagnostic_values(diag)['transitions']
     return [(float(at), state) for at, state in (entry.split(' ', 1)
                                                  for entry in history.split('; '))]

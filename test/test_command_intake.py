@@ -1,6 +1,6 @@
 """The GNC command intake (ros/commands.py) without ROS (issue 30, item 3): a real run takes what
 `Commands` hands it, and capture_node's control period is `Commands.update` before each record
-interval (ros/node.py `_control`, with node.command_timeout_s and node.command_fallback). What
+interval (ros/stepping.py `_control`, with node.command_timeout_s and node.command_fallback). What
 the run flies is read from its rig: the chaser's force and torque and the winch's setpoint."""
 import math
 
