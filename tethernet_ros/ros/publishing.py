@@ -163,7 +163,7 @@ class Publishing:
         if self._due('state', n.state_rate_hz, now, force):
             self._publish_state(t)
         if self.sensor is not None:
-            self._publish_sensor(t, now)
+            self._publish_sensor(t)
         if self._due('metrics', n.metrics_rate_hz, now, force):
             values = run.metrics()
             self._emit(self.pub_metrics, ros_messages.metrics(values, t))
@@ -203,13 +203,21 @@ class Publishing:
         if self.live is not None and frames:
             self.live.publish_transforms(t, frames)
 
-    def _publish_sensor(self, t: float, now: float) -> None:
-        """A measurement when one is due at sensors.rate_hz; those whose latency passed."""
-        if self.run.state != 'idle' and self._due('sensors', self.run.cfg.sensors.rate_hz,
-                                                 now, False):
-            s = self.run.solver
-            self.sensor.sample(t, bodies.body_state(s.tstate, s.tparams),
+    def _sample_sensor(self) -> None:
+        """A measurement at each control period where sensors.rate_hz falls due, on simulated
+        time (every round(1 / (rate_hz x period)) periods from t = 0) whatever the pacing: a
+        wall-clock schedule gave rate_hz / real_time_factor samples per simulated second."""
+        run, s = self.run, self.run.solver
+        if self.sensor is None or run.state == 'idle' or s.steps % run.stride:
+            return
+        every = max(1, round(1.0 / (run.cfg.sensors.rate_hz * run.stride * s.dt_s)))
+        if self.sensor.wants(s.steps // run.stride, every):
+            self.sensor.sample(run.time_s, bodies.body_state(s.tstate, s.tparams),
                                bodies.body_state(s.rig.chaser, s.rig.chaser_params))
+
+    def _publish_sensor(self, t: float) -> None:
+        """The measurement due now (if not taken yet), and those whose latency has passed."""
+        self._sample_sensor()
         for data in self.sensor.due(t):
             self._emit_serialised(self.pub_sensor, data, ros_messages.ODOMETRY)
 

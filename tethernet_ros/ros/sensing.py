@@ -55,8 +55,17 @@ class RelativeSensor:
             [s.position_bias_m] * 3 + [s.attitude_bias_rad] * 3
             + [s.velocity_bias_mps] * 3 + [s.rate_bias_rad_s] * 3)
         self._pending: deque[tuple[float, bytes]] = deque()
+        self._last_period = -1  # the control period last sampled (wants)
         self._covariance = np.diag(self._noise[0:6] ** 2).ravel()
         self._twist_covariance = np.diag(self._noise[6:12] ** 2).ravel()
+
+    def wants(self, period: int, periods_per_sample: int) -> bool:
+        """Whether control period `period` (counted from t = 0: simulated time) is a sampling
+        instant, every `periods_per_sample`-th, not sampled yet (it is then booked)."""
+        if period % periods_per_sample or period <= self._last_period:
+            return False
+        self._last_period = period
+        return True
 
     def sample(self, time_s: float, target: BodyState, chaser: BodyState) -> None:
         """Measure now (the true states at `time_s`); the message waits for the latency."""

@@ -120,6 +120,7 @@ class Stepping:
             chunk = run.stride - s.steps % run.stride
             if steps is not None:
                 chunk = min(chunk, steps - taken)
+            self._sample_sensor()  # on simulated time, also when the tick publishes at its end
             self._take_commands()
             start = time.perf_counter()
             self._control()
