@@ -162,3 +162,5 @@ tethernet_capture:
       directory: runs
       flush_s: 1.0
       chunk_kib: 256
+      max_bag_duration_s: 0.0
+      max_bag_size_mb: 0.0

@@ -312,13 +312,18 @@ class NodeConfig:
 
 @dataclass(frozen=True)
 class LogConfig:
-    """Run logs of the capture node (one MCAP file per launch)."""
+    """Run logs of the capture node (one bag per launch, split into files if asked)."""
 
     enabled: bool = spec(True, doc='record every published topic to MCAP')
     directory: str = spec('runs', doc='where the node writes its logs (relative: to its cwd)')
     flush_s: float = spec(1.0, 0.05, 60.0, 'close a chunk at least this often: at most this '
                           'much is lost on a SIGKILL')
     chunk_kib: int = spec(256, 16, 65536, 'close a chunk when it reaches this size')
+    max_bag_duration_s: float = spec(0.0, 0.0, 1e6, 'split the bag into a new file once a '
+                                     'file spans more than this much simulated time; 0 = '
+                                     'no split (docs/logs.md, "Split bags")')
+    max_bag_size_mb: float = spec(0.0, 0.0, 1e6, 'split the bag into a new file once a file\'s '
+                                  'finished chunks reach this size (10^6 bytes); 0 = no split')
 
 
 @dataclass(frozen=True)
