@@ -23,20 +23,22 @@ def input_file(path: Path, what: str) -> Path:
 
 
 def log_file(path: Path, what: str = 'log') -> Path:
-    """The MCAP file of a run log, given as its bag directory or as the file itself, if it
-    starts like an MCAP file (its magic bytes)."""
-    from tethernet_ros.logs.bag import LogError, resolve
+    """The run log as its readers take it, once every file of it starts like an MCAP file
+    (its magic bytes): the MCAP file of a one-file bag (given as its bag directory or as the
+    file itself), the directory of a split bag."""
+    from tethernet_ros.logs.bag import LogError, bag_files
     try:
-        path = resolve(path)
+        files = bag_files(path)
     except LogError as exc:
         raise InputError(f'{what} {exc}') from None
-    input_file(path, what)
-    with open(path, 'rb') as fh:
-        head = fh.read(len(MCAP_MAGIC))
-    if head != MCAP_MAGIC:
-        kind = 'an empty file' if not head else 'it does not start with the MCAP magic bytes'
-        raise InputError(f'{what} {path}: not an MCAP log ({kind})')
-    return path
+    for file in files:
+        input_file(file, what)
+        with open(file, 'rb') as fh:
+            head = fh.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            kind = 'an empty file' if not head else 'it does not start with the MCAP magic bytes'
+            raise InputError(f'{what} {file}: not an MCAP log ({kind})')
+    return files[0] if len(files) == 1 else Path(path)
 
 
 def output_dir(path: Path, option: str) -> Path:

@@ -60,7 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     sim.add_argument('--mcap', type=Path, metavar='BAG_DIR',
                      help='also log the run as a rosbag2 bag: the directory to create '
-                     '(BAG_DIR/BAG_DIR_0.mcap + metadata.yaml)')
+                     '(BAG_DIR/BAG_DIR_0.mcap, split into BAG_DIR_1.mcap, ... by '
+                     'log.max_bag_duration_s or log.max_bag_size_mb, + metadata.yaml)')
     sim.add_argument('--from-log', type=Path, metavar='LOG',
                      help='re-simulate the run recorded in this log (bag directory or .mcap; '
                      'its config and seed)')
@@ -234,8 +235,10 @@ def _simulate(args, cfg) -> int:
     if args.mcap is not None:
         from tethernet_ros.ros.export import write_run
         log = write_run(results[0], args.mcap)
-        summary['mcap'] = {'path': str(log.path), 'messages': sum(log.counts.values()),
-                           'bytes_per_sim_s': log.path.stat().st_size / cfg.solver.duration_s}
+        summary['mcap'] = {'path': str(log.path), 'files': len(log.files),
+                           'messages': sum(log.counts.values()),
+                           'bytes_per_sim_s': sum(f.stat().st_size for f in log.files)
+                           / cfg.solver.duration_s}
     if args.json:
         print(json.dumps(summary))
     else:
@@ -416,7 +419,9 @@ def cmd_log(args) -> int:
     if args.json:
         print(json.dumps(report))
         return 0
-    print(f"{report['path']}: {report['messages']} messages over {report['duration_s']:.3f} s "
+    files = len(report['files'])
+    where = report['path'] if files == 1 else f"{report['bag']} ({files} files)"
+    print(f"{where}: {report['messages']} messages over {report['duration_s']:.3f} s "
           f"(from {report['source']}, tethernet_ros {report['package_version']})")
     for topic, t in report['topics'].items():
         print(f"  {topic:44s} {t['type']:40s} {t['messages']}")

@@ -1,10 +1,12 @@
-"""Run logs as rosbag2 bag directories: `<name>/<name>_0.mcap` and `<name>/metadata.yaml`.
+"""Run logs as rosbag2 bag directories: `<name>/<name>_0.mcap` (and, split, `<name>_1.mcap`,
+...) and `<name>/metadata.yaml`.
 
 metadata.yaml follows what Jazzy's rosbag2 writes (version 9: offered QoS profiles as a
-list with named policies, type description hashes, ros_distro). It is built from the MCAP
-file's own summary and channel metadata, so it always agrees with the file (readers such as
+list with named policies, type description hashes, ros_distro; every file in
+`relative_file_paths` and one `files` entry each). It is built from the MCAP files' own
+summaries and channel metadata, so it always agrees with the files (readers such as
 `rosbags` match the two), and written atomically (a temporary file renamed over it). Every
-reader takes a bag directory or the .mcap file inside it through `resolve`.
+reader takes a bag directory or one .mcap file through `bag_files`.
 """
 from __future__ import annotations
 
@@ -46,9 +48,20 @@ class LogError(TethernetError):
     """A run log cannot be read or written as asked."""
 
 
-def mcap_path(bag: Path) -> Path:
-    """The (single) MCAP file of a bag directory, named as rosbag2 names it."""
-    return bag / f'{bag.name}_0.mcap'
+def mcap_path(bag: Path, index: int = 0) -> Path:
+    """The MCAP file number `index` of a bag directory, named as rosbag2 names it."""
+    return bag / f'{bag.name}_{index}.mcap'
+
+
+def _file_index(path: Path) -> tuple[int, str]:
+    """Sort key of a bag's files: the number after the last `_` (rosbag2's split index)."""
+    number = path.stem.rpartition('_')[2]
+    return (int(number) if number.isdigit() else -1, path.name)
+
+
+def mcap_files(bag: Path) -> list[Path]:
+    """Every .mcap file in a bag directory, listed or not, in split order (recovery)."""
+    return sorted(Path(bag).glob('*.mcap'), key=_file_index)
 
 
 def _exists(bag: Path) -> str:
@@ -81,8 +94,7 @@ def _qos(text: str) -> list:
     return profiles if isinstance(profiles, list) else []
 
 
-def bag_metadata(mcap: Path) -> dict:
-    """rosbag2's metadata.yaml content for a complete (indexed) MCAP file."""
+def _summary(mcap: Path):
     try:
         with open(mcap, 'rb') as fh:
             summary = make_reader(fh).get_summary()
@@ -90,32 +102,56 @@ def bag_metadata(mcap: Path) -> dict:
         raise LogError(f'{mcap}: not a complete MCAP file ({exc})') from None
     if summary is None or summary.statistics is None:
         raise LogError(f'{mcap}: no summary (the writer did not finish)')
-    stats = summary.statistics
-    topics = [{'topic_metadata': {
-        'name': ch.topic, 'type': summary.schemas[ch.schema_id].name,
-        'serialization_format': ch.message_encoding,
-        'offered_qos_profiles': _qos(ch.metadata.get('offered_qos_profiles', '')),
-        'type_description_hash': ch.metadata.get('topic_type_hash', '')},
-        'message_count': stats.channel_message_counts.get(cid, 0)}
-        for cid, ch in sorted(summary.channels.items())]
-    start = stats.message_start_time if stats.message_count else 0
-    duration = {'nanoseconds': stats.message_end_time - start if stats.message_count else 0}
+    return summary
+
+
+def _span(stats) -> tuple[int, int]:
+    """(start, end) of a file's messages in ns; (0, 0) without messages."""
+    if not stats.message_count:
+        return 0, 0
+    return stats.message_start_time, stats.message_end_time
+
+
+def bag_metadata(files: list[Path]) -> dict:
+    """rosbag2's metadata.yaml content for a bag of complete (indexed) MCAP files, in order."""
+    topics: dict[str, dict] = {}
+    entries, spans, total = [], [], 0
+    for mcap in files:
+        summary = _summary(mcap)
+        stats = summary.statistics
+        for cid, ch in sorted(summary.channels.items()):
+            entry = topics.setdefault(ch.topic, {'topic_metadata': {
+                'name': ch.topic, 'type': summary.schemas[ch.schema_id].name,
+                'serialization_format': ch.message_encoding,
+                'offered_qos_profiles': _qos(ch.metadata.get('offered_qos_profiles', '')),
+                'type_description_hash': ch.metadata.get('topic_type_hash', '')},
+                'message_count': 0})
+            entry['message_count'] += stats.channel_message_counts.get(cid, 0)
+        start, end = _span(stats)
+        if stats.message_count:
+            spans.append((start, end))
+        total += stats.message_count
+        entries.append({'path': mcap.name, 'starting_time': {'nanoseconds_since_epoch': start},
+                        'duration': {'nanoseconds': end - start},
+                        'message_count': stats.message_count})
+    start = min(s for s, _ in spans) if spans else 0
+    end = max(e for _, e in spans) if spans else 0
     return {'rosbag2_bagfile_information': {
-        'version': BAG_VERSION, 'storage_identifier': 'mcap', 'duration': duration,
+        'version': BAG_VERSION, 'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': end - start},
         'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': stats.message_count, 'topics_with_message_count': topics,
+        'message_count': total, 'topics_with_message_count': list(topics.values()),
         'compression_format': '', 'compression_mode': '',
-        'relative_file_paths': [mcap.name],
-        'files': [{'path': mcap.name, 'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': duration, 'message_count': stats.message_count}],
+        'relative_file_paths': [mcap.name for mcap in files], 'files': entries,
         'custom_data': None, 'ros_distro': ROS_DISTRO}}
 
 
-def write_metadata(mcap: Path) -> Path:
-    """Write (atomically) the metadata.yaml of the bag directory holding `mcap`."""
-    text = yaml.dump(bag_metadata(mcap), Dumper=_Dumper, sort_keys=False,
+def write_metadata(files: list[Path]) -> Path:
+    """Write (atomically) the metadata.yaml of the bag directory holding `files`."""
+    files = [Path(f) for f in files]
+    text = yaml.dump(bag_metadata(files), Dumper=_Dumper, sort_keys=False,
                      default_flow_style=False)
-    target = mcap.parent / METADATA_FILE
+    target = files[0].parent / METADATA_FILE
     tmp = target.with_name(f'.{METADATA_FILE}.tmp')
     with open(tmp, 'w') as fh:
         fh.write(text)
@@ -130,11 +166,13 @@ def bag_of(mcap: Path) -> Path | None:
     return mcap.parent if (mcap.parent / METADATA_FILE).is_file() else None
 
 
-def resolve(path: Path) -> Path:
-    """The MCAP file of a run log given as a bag directory or as the .mcap file itself."""
+def bag_files(path: Path) -> list[Path]:
+    """The MCAP files of a run log, in order: a .mcap file given itself; a bag directory's
+    as its metadata.yaml lists them (a split bag: every finished file), without one (a killed
+    run) every .mcap file in it."""
     path = Path(path)
     if path.is_file():
-        return path
+        return [path]
     if not path.is_dir():
         raise LogError(f'{path}: no such bag directory or .mcap file')
     meta = path / METADATA_FILE
@@ -144,14 +182,23 @@ def resolve(path: Path) -> Path:
                 'relative_file_paths']
         except (yaml.YAMLError, OSError, KeyError, TypeError) as exc:
             raise LogError(f'{meta}: not a rosbag2 metadata file ({exc!r})') from None
-        if len(names) != 1:
-            raise LogError(f'{path}: a bag of {len(names)} files; run logs have exactly one')
-        found = path / PurePath(names[0]).name
-        if not found.is_file():
-            raise LogError(f'{path}: {found.name}, listed in {METADATA_FILE}, is missing')
+        if not names:
+            raise LogError(f'{meta}: lists no files')
+        found = [path / PurePath(name).name for name in names]
+        for file in found:
+            if not file.is_file():
+                raise LogError(f'{path}: {file.name}, listed in {METADATA_FILE}, is missing')
         return found
-    found = sorted(path.glob('*.mcap'))
-    if len(found) != 1:
-        raise LogError(f'{path}: no {METADATA_FILE} and {len(found)} .mcap files; expected a '
-                       'run log bag directory')
-    return found[0]
+    found = mcap_files(path)
+    if not found:
+        raise LogError(f'{path}: no {METADATA_FILE} and no .mcap file; expected a run log '
+                       'bag directory')
+    return found
+
+
+def resolve(path: Path) -> Path:
+    """The MCAP file of a one-file run log given as a bag directory or as the file itself."""
+    files = bag_files(path)
+    if len(files) != 1:
+        raise LogError(f'{path}: a split bag of {len(files)} files; read it with bag_files')
+    return files[0]

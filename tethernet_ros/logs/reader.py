@@ -1,4 +1,4 @@
-"""A run log (bag directory or .mcap file) decoded into arrays (no rclpy: logs/decode.py): the
+"""A run log (bag directory, one file or split, or .mcap file) decoded into arrays (no rclpy: logs/decode.py): the
 input of replay and plots."""
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from tethernet_ros import interface as ifc
 from tethernet_ros.config import Config
 from tethernet_ros.logs import decode
-from tethernet_ros.logs.bag import LogError, resolve
+from tethernet_ros.logs.bag import LogError, bag_files
 from tethernet_ros.logs.tools import logged_config, read_metadata
 from tethernet_ros.logs.writer import METADATA_RESULT
 
@@ -70,7 +70,6 @@ class LogData:
 
 def load(path: Path) -> LogData:
     """Decode the run log at `path` (bag directory or .mcap) into arrays."""
-    path = resolve(path)
     cfg = logged_config(path)
     decoders = {MARKERS: decode.marker_array, BLOCK_POSES: decode.pose_array,
                 BLOCK_STATE: decode.joint_state, METRICS: decode.joint_state,
@@ -78,12 +77,15 @@ def load(path: Path) -> LogData:
                 CHASER_ODOM: decode.odometry, TETHER_STATE: decode.joint_state,
                 CONTROL_STATE: decode.joint_state}
     raw = defaultdict(list)
-    try:
-        with open(path, 'rb') as fh:
-            for _, channel, message in make_reader(fh).iter_messages(topics=list(decoders)):
-                raw[channel.topic].append(decoders[channel.topic](message.data))
-    except (McapError, OSError, ValueError, EOFError) as exc:
-        raise LogError(f'{path}: cannot read ({exc}); try `tethernet log recover`') from None
+    for file in bag_files(path):  # a split bag's files follow each other in time
+        try:
+            with open(file, 'rb') as fh:
+                for _, channel, message in make_reader(fh).iter_messages(
+                        topics=list(decoders)):
+                    raw[channel.topic].append(decoders[channel.topic](message.data))
+        except (McapError, OSError, ValueError, EOFError) as exc:
+            raise LogError(f'{file}: cannot read ({exc}); try `tethernet log recover`') \
+                from None
     data = LogData(config=cfg)
     meta = read_metadata(path)
     if METADATA_RESULT in meta:

@@ -1,6 +1,7 @@
 """Reading run logs back: info, the recorded configuration, recovery of truncated files.
 
-Every function takes a bag directory or the .mcap file inside it (logs/bag.py `resolve`).
+Every function takes a bag directory (one file or split) or one .mcap file inside it
+(logs/bag.py `bag_files`).
 Reading needs no rclpy: mcap's readers and mcap-ros2-support's decoder.
 """
 from __future__ import annotations
@@ -15,13 +16,22 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 
 from tethernet_ros.config import Config, load_config
-from tethernet_ros.logs.bag import LogError, bag_of, create_bag, resolve, write_metadata
+from tethernet_ros.logs.bag import (
+    LogError,
+    bag_files,
+    bag_of,
+    create_bag,
+    mcap_files,
+    mcap_path,
+    write_metadata,
+)
 from tethernet_ros.logs.writer import METADATA_RESULT, METADATA_RUN
 
+MCAP_MAGIC = b'\x89MCAP0\r\n'
 
-def read_metadata(path: Path) -> dict[str, dict[str, str]]:
-    """Metadata records by name, from a complete or a truncated file."""
-    path = resolve(path)
+
+def _file_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """Metadata records by name of one complete or truncated file."""
     out = {}
     try:
         with open(path, 'rb') as fh:
@@ -39,18 +49,24 @@ def read_metadata(path: Path) -> dict[str, dict[str, str]]:
     return out
 
 
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """Metadata records by name, from complete or truncated files; of a split bag, the
+    records of every file (the run's in each, the result in the last)."""
+    out = {}
+    for file in bag_files(path):
+        out.update(_file_metadata(file))
+    return out
+
+
 def logged_config(path: Path, meta: dict | None = None) -> Config:
     """The configuration a log was recorded with (`meta`: its metadata, if already read)."""
-    path = resolve(path)
     meta = read_metadata(path) if meta is None else meta
     if METADATA_RUN not in meta:
         raise LogError(f'{path}: no {METADATA_RUN!r} metadata; not a tethernet run log')
     return load_config(text=meta[METADATA_RUN]['config_yaml'])
 
 
-def info(path: Path) -> dict:
-    """Topics, counts, duration, configuration summary and result of a complete log."""
-    path = resolve(path)
+def _summary(path: Path):
     try:
         with open(path, 'rb') as fh:
             summary = make_reader(fh).get_summary()
@@ -60,17 +76,36 @@ def info(path: Path) -> dict:
     if summary is None or summary.statistics is None:
         raise LogError(f'{path}: no summary (the writer did not finish); try '
                        '`tethernet log recover`')
-    stats = summary.statistics
-    topics = {summary.channels[cid].topic: {
-        'type': summary.schemas[summary.channels[cid].schema_id].name, 'messages': count}
-        for cid, count in sorted(stats.channel_message_counts.items())}
+    return summary
+
+
+def info(path: Path) -> dict:
+    """Topics, counts, duration, configuration summary and result of a complete log (every
+    file of a split bag)."""
+    files = bag_files(path)
+    topics: dict[str, dict] = {}
+    messages, start, end = 0, None, None
+    for file in files:
+        summary = _summary(file)
+        stats = summary.statistics
+        for cid, count in sorted(stats.channel_message_counts.items()):
+            channel = summary.channels[cid]
+            entry = topics.setdefault(channel.topic, {
+                'type': summary.schemas[channel.schema_id].name, 'messages': 0})
+            entry['messages'] += count
+        if stats.message_count:
+            messages += stats.message_count
+            start = min(start, stats.message_start_time) if start is not None \
+                else stats.message_start_time
+            end = max(end, stats.message_end_time) if end is not None \
+                else stats.message_end_time
     meta = read_metadata(path)
     cfg = logged_config(path, meta)
     result = json.loads(meta[METADATA_RESULT]['json']) if METADATA_RESULT in meta else None
-    bag = bag_of(path)
-    return {'path': str(path), 'bag': str(bag) if bag else None,
-            'messages': stats.message_count,
-            'duration_s': (stats.message_end_time - stats.message_start_time) / 1e9,
+    bag = bag_of(files[0])
+    return {'path': str(files[0]), 'bag': str(bag) if bag else None,
+            'files': [str(f) for f in files], 'messages': messages,
+            'duration_s': (end - start) / 1e9 if messages else 0.0,
             'topics': topics, 'source': meta[METADATA_RUN].get('source'),
             'package_version': meta[METADATA_RUN].get('package_version'),
             'config': {'seed': cfg.run.seed, 'launch.block_mass_kg': cfg.launch.block_mass_kg,
@@ -82,21 +117,50 @@ def info(path: Path) -> dict:
             'result': result}
 
 
+def _complete(path: Path) -> bool:
+    try:
+        with open(path, 'rb') as fh:
+            summary = make_reader(fh).get_summary()
+    except (McapError, OSError, ValueError, EOFError):
+        return False
+    return summary is not None and summary.statistics is not None
+
+
 def recover(broken: Path, fixed: Path) -> str:
-    """Rewrite a truncated log into the new bag directory `fixed`: a valid, indexed MCAP file
-    (pymcap-cli's recover, keeping every finished chunk) and the metadata.yaml of what it
-    kept. The broken log is left as it is."""
-    src = resolve(broken)
+    """Rewrite a truncated log into the new bag directory `fixed`: every file that is
+    complete copied, every other (a killed run's last) made a valid, indexed MCAP file
+    (pymcap-cli's recover, keeping every finished chunk), renamed as rosbag2 names a bag's
+    files, and the metadata.yaml of what it kept. The broken log is left as it is."""
+    broken = Path(broken)
+    sources = mcap_files(broken) if broken.is_dir() else bag_files(broken)
+    if not sources:
+        raise LogError(f'{broken}: no .mcap file to recover')
     exe = shutil.which('pymcap-cli', path=str(Path(sys.executable).parent)) or shutil.which(
         'pymcap-cli')
-    if exe is None:
-        raise LogError('pymcap-cli is not installed (pip install pymcap-cli)')
-    out = create_bag(Path(fixed))
-    proc = subprocess.run([exe, 'recover', str(src), '-o', str(out)], capture_output=True,
-                          text=True)
-    if proc.returncode not in (0, 3):
+    fixed = Path(fixed)
+    create_bag(fixed)
+    outs, truncated = [], 0
+    for src in sources:
+        if src.stat().st_size <= len(MCAP_MAGIC):
+            continue  # killed before its first write reached the disk: nothing to keep
+        out = mcap_path(fixed, len(outs))
+        if _complete(src):
+            shutil.copyfile(src, out)
+        elif exe is None:
+            shutil.rmtree(fixed)
+            raise LogError('pymcap-cli is not installed (pip install pymcap-cli)')
+        else:
+            proc = subprocess.run([exe, 'recover', str(src), '-o', str(out)],
+                                  capture_output=True, text=True)
+            if proc.returncode not in (0, 3):
+                shutil.rmtree(fixed)
+                raise LogError(f'recover failed: {proc.stderr.strip() or proc.stdout.strip()}')
+            truncated += 1
+        outs.append(out)
+    if not outs:
         shutil.rmtree(fixed)
-        raise LogError(f'recover failed: {proc.stderr.strip() or proc.stdout.strip()}')
-    write_metadata(out)
-    return ('the input was complete' if proc.returncode == 0
-            else 'the input was truncated: everything before the break was kept')
+        raise LogError(f'{broken}: every .mcap file is empty; nothing to recover')
+    write_metadata(outs)
+    files = f' ({len(outs)} files)' if len(outs) > 1 else ''
+    return (f'the input was complete{files}' if not truncated
+            else f'the input was truncated: everything before the break was kept{files}')
