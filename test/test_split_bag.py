@@ -231,7 +231,8 @@ def _joints(bag):
 def test_a_killed_split_writer_keeps_its_finished_files_and_recover_adds_the_last(tmp_path):
     """Killed 0.49 s into its fourth file (1 s each): the three finished files read as a bag
     at once (metadata.yaml written at each split); `log recover` adds the last file's closed
-    chunks, so only its open chunk is lost."""
+    chunks, so only its open chunk is lost (mcap's writer closing chunks itself kept the last
+    closed one in memory: 5 messages more lost)."""
     bag, n = tmp_path / 'killed', 350  # 3.5 s at 10 ms
     proc = _writer(bag, n, 'max_bag_duration_s=1.0')
     opened, size = map(int, proc.stdout.readline().split())  # every message written
@@ -251,8 +252,11 @@ def test_a_killed_split_writer_keeps_its_finished_files_and_recover_adds_the_las
     info = _info(fixed)
     assert info['relative_file_paths'] == [f'fixed_{k}.mcap' for k in range(4)]
     kept = _joints(fixed)
-    per_chunk = math.ceil(CHUNK_BYTES / size)  # messages of a chunk: closed at CHUNK_BYTES
-    assert kept == list(range(len(kept))) and n - per_chunk < len(kept) < n
+    # a chunk closes at CHUNK_BYTES of data (flush_s never fires), on disk at once: of the
+    # 47 messages of the last file every closed chunk's are kept, the open one's lost
+    per_chunk = math.ceil(CHUNK_BYTES / size)  # every message has the same size
+    assert kept == list(range(303 + (n - 303) // per_chunk * per_chunk))
+    assert n - len(kept) == (n - 303) % per_chunk > 0
     assert info['message_count'] == len(kept) == sum(e['message_count'] for e in info['files'])
     for entry, file in zip(info['files'], _files(fixed), strict=True):
         assert _stats(file).message_count == entry['message_count']
