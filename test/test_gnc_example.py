@@ -5,13 +5,25 @@ import threading
 
 import numpy as np
 import pytest
+import test_gnc_ros
 from diagnostic_msgs.msg import DiagnosticArray
-from test_gnc_ros import MISSION, Node
+from sensor_msgs.msg import JointState
+from test_gnc_ros import MISSION, Node, _t
 
 from tethernet_ros.config import load_config
-from tethernet_ros.interface import DIAGNOSTICS, LAUNCH, TARGET_RELATIVE, resolved
+from tethernet_ros.interface import (
+    CHASER_ODOM,
+    CHASER_WRENCH,
+    DIAGNOSTICS,
+    LAUNCH,
+    STEP,
+    TARGET_ODOM,
+    TARGET_RELATIVE,
+    resolved,
+)
+from tethernet_ros.ros.gnc_example import ESTIMATE_ERROR, GNC_NODE_NAME
 
-from ros_harness import diagnostic_values
+from ros_harness import GncExampleProcess, diagnostic_values
 
 # -- the sensor's rate follows simulated time ----------------------------------------------------
 
@@ -56,3 +68,75 @@ def test_the_sensor_samples_per_simulated_second_follow_its_rate_at_any_real_tim
         assert stamps[0] == 0.0 and stamps[-1] > SENSED_S - 0.1 - 2 * gaps[0], stamps[-1]
     # the same instants at both factors: the pacing no longer enters the schedule
     assert np.array_equal(results[2.0], results[0.0])
+
+
+# -- the example node on measurements --------------------------------------------------------------
+
+SPAN_S = test_gnc_ros.SPAN_S  # 40 s, as the example's test in test_gnc_ros
+BUILT_IN = tuple(o for o in test_gnc_ros.TOWED if not o.startswith('detumble.'))
+SAFE_M = 20.0  # chaser.safe_distance_m of the mission: centres never closer
+
+
+def _separations_m(bag: dict) -> np.ndarray:
+    target = [m[2][0][0] for _, m in bag[resolved(TARGET_ODOM)]]
+    chaser = [m[2][0][0] for _, m in bag[resolved(CHASER_ODOM)]]
+    return np.linalg.norm(np.array(target) - np.array(chaser), axis=1)
+
+
+def _built_in(results: dict) -> None:
+    node = Node(*BUILT_IN, 'node.step_periods:=100')
+    try:
+        assert node.trigger(LAUNCH).success
+        while 'finished' not in (answer := node.trigger(STEP)).message:
+            assert answer.success, answer.message
+    finally:
+        node.close()
+    results['built_in'] = node.bag()
+
+
+def _on_measurements(results: dict) -> None:
+    node = Node(*test_gnc_ros.TOWED, 'sensors.enabled:=true')
+    try:
+        errors = node.client.subscribe(JointState, f'/{GNC_NODE_NAME}{ESTIMATE_ERROR[1:]}',
+                                       depth=10000)
+        gnc = GncExampleProcess('lockstep:=true', domain_id=node.domain)
+        assert gnc.wait(timeout=1800) == 0, gnc.proc.stdout.read()
+    finally:
+        node.close()
+    results['gnc'] = node.bag()
+    results['errors'] = errors.messages
+
+
+def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
+    results: dict = {}
+    runs = [threading.Thread(target=f, args=(results,)) for f in (_built_in, _on_measurements)]
+    for r in runs:
+        r.start()
+    for r in runs:
+        r.join(timeout=2400)
+    gnc, built_in = results['gnc'], results['built_in']
+    rates = {k: test_gnc_ros._rates_deg_s(b) for k, b in (('gnc', gnc), ('built_in', built_in))}
+    window = SPAN_S - 10.0
+    residual = {k: r[r[:, 0] >= window, 1].max() for k, r in rates.items()}
+    closest = _separations_m(gnc).min()
+    errors = results['errors']
+    # RMS from 10 s (the line closes at 5.3 s: the tow, the filter settled on the sensor)
+    e = np.array([m.position for m in errors if _t(m) >= 10.0])
+    att_rms = float(np.sqrt(np.mean(np.sum(e[:, 0:3] ** 2, axis=1))))
+    rate_rms = float(np.sqrt(np.mean(np.sum(e[:, 3:6] ** 2, axis=1))))
+    print(f'residual rate over {window:g}-{SPAN_S:g} s: example on measurements '
+          f'{residual["gnc"]:.2f} deg/s, built-in {residual["built_in"]:.2f} deg/s; closest '
+          f'centres {closest:.1f} m; estimation error RMS from 10 s: attitude {att_rms:.4f} rad, '
+          f'rate {rate_rms:.5f} rad/s ({len(e)} samples)')
+    # measured: 1.99 against 8.49 deg/s (the built-in starts 2 s after closing, and at
+    # 0.01 / s^2 its hold is slow), closest 40.4 m, 0.0078 rad and 0.0037 rad/s
+    assert rates['gnc'][-1, 0] == pytest.approx(SPAN_S, abs=0.02)
+    assert closest > SAFE_M
+    # issue 28's acceptance: within 2x of the built-in controller's on the same seed
+    assert residual['gnc'] < 2.0 * residual['built_in']
+    # the error is the sensor's bias plus the filter's share: test_estimator, 3-sigma biases
+    # (0.026 rad, 0.0052 rad/s) plus half a raw sample's noise (0.0087 rad, 0.0017 rad/s)
+    assert att_rms < 0.035 and rate_rms < 0.007
+    counts = test_gnc_ros._commands_in_bag(gnc[DIAGNOSTICS][-1][1])
+    assert counts['rejected'] == '0', counts['last_rejection']
+    assert len(gnc[resolved(CHASER_WRENCH)]) > 1000

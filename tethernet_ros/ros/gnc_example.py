@@ -1,135 +1,144 @@
 """`tethernet_gnc_example`: an example GNC node flying the towed capture through ROS alone.
 
-It reads only the published state (the target's and the chaser's odometry, and `~/metrics`
-for the closing line's `closed`) and sends only commands (the chaser's
-wrench, the winch's tension setpoint): a template for a user's own controller
-(docs/gnc.md, "The example GNC node").
+It reads the capture node's parameters once (rcl_interfaces GetParameters on
+`/tethernet_capture/get_parameters`: the masses, the inertia, the limits and the detumble
+gains of the node it flies against), then the published state (the chaser's odometry, the
+tether's state, `~/metrics` for the closing line's `closed`) and, with `sensors.enabled`,
+the measurement `~/sensors/target_relative`, and sends only commands (the chaser's wrench,
+the winch's tension setpoint): a template for a user's own controller (docs/gnc.md, "The
+example GNC node").
 
-The law (`RateDampingLaw`), once the closing line has closed: the chaser thrusts `thrust_n`
-away from the target along the line of centres, and the winch's tension setpoint is
-modulated against the target's rotation. The tether pulls the bridle, at r_b from the
-target's centre, toward the chaser (unit vector u) with tension T: that puts the power
-T (r_b x u).omega into the rotation. The bridle's direction in body axes is taken once, at
-the closing, as the direction to the chaser then (the net's centre, where the bridle sits,
-faces the chaser); from then on r_b = R e_b with the target's attitude R. The setpoint
-T_mean - gain (r_b x u).omega, clipped to [tension_min_n, tension_max_n], pulls harder
-while the pull's torque opposes the rotation and softer while it drives it: on average
-the tether takes energy out of the rotation (a tension law after the dissipative tether
-controls of Trushlyakov, Yudintsev and Pikalov 2018 and Pikalov and Aslanov 2020).
-T_mean = thrust_n m_t / (m_t + m_c) is the tension that holds the separation under the
-thrust.
+With the sensor on it flies on its own estimate: capture/estimator.TargetFilter takes each
+measurement at its stamp, with the tether's torque on the target and the relative
+acceleration as inputs, and is carried over the latency to the state's instant. It publishes
+that estimate on `~/estimate/target_odom` (its own namespace) and, from `~/target/odom` (the
+truth, read for this only, never for control), its error on `~/estimate/error`. Without the
+sensor it flies on `~/target/odom` itself.
 
-It acts on every complete state: the three topics at one stamp. With `lockstep` true it
-also drives capture_node's `~/step` (node.lockstep): it calls `~/launch` and steps, then on
-each new state it commands and steps once, until the run's time reaches `stop_s` or a step
-is refused (the run finished).
+The law is the built-in detumble controller's, capture/detumble.detumble_command, on a
+Sense built from the estimate: one law interface (Sense -> Command). Its separation hold
+(the thrust along the line matched to the mean tension, plus a PD on the separation) keeps
+the centres at their distance when it starts; the law this node flew before thrust a
+constant 10 N against a setpoint clipped asymmetrically about its mean (2 and 28 N about
+7.5 N) with no feedback on the separation, so the mean pull exceeded the thrust's share and
+the centres closed from 41 to 22 m in 60 s.
+
+It acts on every complete state: the state topics at one stamp (and, with the sensor on,
+every measurement the node has published by then). With `lockstep` true it also drives
+capture_node's `~/step` (node.lockstep): it calls `~/launch` and steps, then on each new state
+it commands and steps once, until the run's time reaches `stop_s` or a step is refused.
 """
 from __future__ import annotations
 
 import sys
 import threading
-from dataclasses import dataclass
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
-from tethernet_ros.config import Config
-from tethernet_ros.physics.target import rotation
+from tethernet_ros.capture.command import Command, control_limits, saturate
+from tethernet_ros.capture.detumble import Sense, detumble_command
+from tethernet_ros.capture.estimator import (
+    Estimate,
+    TargetFilter,
+    attitude_error_rad,
+    quat_mul,
+    quat_rotation,
+)
+from tethernet_ros.config import FIELDS, Config
+from tethernet_ros.physics.target import build_target
 
 GNC_NODE_NAME = 'tethernet_gnc_example'
-_DEFAULT = Config()
-
-
-@dataclass(frozen=True)
-class Measured:
-    """What the law reads, at one instant (launcher frame, SI)."""
-
-    target_position_m: np.ndarray
-    target_rotation: np.ndarray          # (3, 3) body to launcher
-    target_rate_rad_s: np.ndarray        # angular velocity, launcher axes
-    chaser_position_m: np.ndarray
-    closed: bool
-
-
-@dataclass
-class RateDampingLaw:
-    """Thrust along the line of centres; winch tension modulated by the rotation's power."""
-
-    thrust_n: float = 10.0
-    target_mass_kg: float = _DEFAULT.target.mass_kg
-    chaser_mass_kg: float = _DEFAULT.chaser.mass_kg
-    gain_n_s: float = 400.0
-    tension_min_n: float = 2.0
-    tension_max_n: float = 28.0
-    _bridle_body: np.ndarray | None = None  # unit direction to the bridle, body axes
-
-    @property
-    def mean_tension_n(self) -> float:
-        """The tension that holds the separation under `thrust_n` (N)."""
-        m_t, m_c = self.target_mass_kg, self.chaser_mass_kg
-        return self.thrust_n * m_t / (m_t + m_c)
-
-    def command(self, s: Measured) -> tuple[np.ndarray, float | None]:
-        """(force N on the chaser, launcher frame; winch setpoint N or None: not yet)."""
-        if not s.closed:
-            return np.zeros(3), None
-        line = s.chaser_position_m - s.target_position_m
-        u = line / np.linalg.norm(line)
-        if self._bridle_body is None:  # at the closing the bridle faces the chaser
-            self._bridle_body = s.target_rotation.T @ u
-        bridle = s.target_rotation @ self._bridle_body
-        power = float(np.cross(bridle, u) @ s.target_rate_rad_s)  # per N and per m of r_b
-        setpoint = float(np.clip(self.mean_tension_n - self.gain_n_s * power,
-                                 self.tension_min_n, self.tension_max_n))
-        return self.thrust_n * u, setpoint
+ESTIMATE_ODOM = '~/estimate/target_odom'  # the example node's own namespace
+ESTIMATE_ERROR = '~/estimate/error'
+ERROR_NAMES = tuple(f'{part}_{axis}_{unit}' for part, unit in (
+    ('attitude_error', 'rad'), ('rate_error', 'rad_s'), ('position_error', 'm'),
+    ('velocity_error', 'mps')) for axis in 'xyz')
+LAUNCH_AXIS = np.array([1.0, 0.0, 0.0])  # the chaser's spool face normal, body axes
+PARAMS_S = 120.0  # failure deadline for the capture node's parameter service (its start)
 
 
 def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def _pose_and_rate(odom: Odometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A body's centre (m), rotation (body to launcher) and angular velocity (rad/s), in
-    launcher axes (the odometry's twist is in body axes)."""
-    p, q, w = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist.angular
-    r = rotation(np.array([q.w, q.x, q.y, q.z]))
-    return np.array([p.x, p.y, p.z]), r, r @ np.array([w.x, w.y, w.z])
+def _odometry_arrays(odom: Odometry):
+    """(position, quaternion w x y z, body-axes velocity, body rate) of an Odometry."""
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    v, w = odom.twist.twist.linear, odom.twist.twist.angular
+    return (np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z]),
+            np.array([v.x, v.y, v.z]), np.array([w.x, w.y, w.z]))
+
+
+def remote_config(node: Node, timeout_s: float = PARAMS_S) -> Config:
+    """The configuration of the capture node `node` flies against, from its parameters
+    (GetParameters on `/tethernet_capture/get_parameters`)."""
+    client = node.create_client(GetParameters, f'{names.NODE_NAMESPACE}/get_parameters')
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise RuntimeError(f'{names.NODE_NAMESPACE}/get_parameters not offered')
+    keys = list(FIELDS)
+    future = client.call_async(GetParameters.Request(names=keys))
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    if future.result() is None:
+        raise RuntimeError('the capture node did not answer get_parameters')
+    values = {k: parameter_value_to_python(v) for k, v in zip(keys, future.result().values)}
+    node.destroy_client(client)
+    return Config().replace(**values)
 
 
 class GncExample(Node):
     """Subscribes to capture_node's state, publishes its commands (and steps it in lockstep)."""
 
     TOPICS = (('target', Odometry, names.TARGET_ODOM), ('chaser', Odometry, names.CHASER_ODOM),
-              ('metrics', JointState, names.METRICS))
+              ('tether', JointState, names.TETHER_STATE), ('metrics', JointState, names.METRICS))
 
     def __init__(self):
         super().__init__(GNC_NODE_NAME)
-        law = RateDampingLaw()
-        p = {name: self.declare_parameter(name, getattr(law, name)).value
-             for name in ('thrust_n', 'target_mass_kg', 'chaser_mass_kg', 'gain_n_s',
-                          'tension_min_n', 'tension_max_n')}
-        self.law = RateDampingLaw(**p)
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
+        self.cfg = cfg = remote_config(self)
+        self.limits = control_limits(cfg)
+        inertia = build_target(cfg).params[1:4]
+        self.inertia = np.array(inertia, dtype=float)
+        self.chaser_inertia = cfg.chaser.mass_kg * cfg.chaser.size_m ** 2 / 6.0
+        self.spool_body = 0.5 * cfg.chaser.size_m * LAUNCH_AXIS
+        s = cfg.sensors
+        self.filter = TargetFilter(inertia, attitude_noise_rad=s.attitude_noise_rad,
+                                   rate_noise_rad_s=s.rate_noise_rad_s,
+                                   position_noise_m=s.position_noise_m,
+                                   velocity_noise_mps=s.velocity_noise_mps) if s.enabled else None
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_wrench = self.create_publisher(WrenchStamped, names.resolved(names.CHASER_WRENCH),
-                                                reliable)
-        self.pub_winch = self.create_publisher(Float64, names.resolved(names.WINCH_TENSION),
-                                               reliable)
+        pub = self.create_publisher
+        self.pub_wrench = pub(WrenchStamped, names.resolved(names.CHASER_WRENCH), reliable)
+        self.pub_winch = pub(Float64, names.resolved(names.WINCH_TENSION), reliable)
+        self.pub_estimate = pub(Odometry, ESTIMATE_ODOM, reliable)
+        self.pub_error = pub(JointState, ESTIMATE_ERROR, reliable)
         self._latest: dict[str, object] = {}
         self._last_ns = -1
+        self._waiting_ns: int | None = None  # a complete state whose measurement is not in
+        self._measurements: list[Odometry] = []  # received, not yet taken by the filter
+        self._sensed_ns: list[int] = []  # the first two stamps taken (the sensor's period)
+        self._last_sensed_ns = -1  # the last stamp taken
+        self._bridle_body: np.ndarray | None = None  # from the centre, body axes (at closing)
+        self._separation_ref_m: float | None = None
+        self._force_n = np.zeros(3)  # the last command's force as the node saturates it
         for key, kind, topic in self.TOPICS:
             self.create_subscription(kind, names.resolved(topic),
                                      lambda msg, key=key: self._on_state(key, msg), 100)
+        if self.filter is not None:
+            self.create_subscription(Odometry, names.resolved(names.TARGET_RELATIVE),
+                                     self._on_measurement, 100)
         self._step = self.create_client(Trigger, names.resolved(names.STEP))
         self.done = threading.Event()  # lockstep: stop_s reached or the run refused a step
         self._launched = not self.lockstep
@@ -154,6 +163,24 @@ class GncExample(Node):
         self._last_ns = 0  # the line is open at t = 0: nothing to command, the first step
         self._step.call_async(Trigger.Request()).add_done_callback(self._stepped)
 
+    def _on_measurement(self, msg: Odometry) -> None:
+        self._measurements.append(msg)
+        if self._waiting_ns is not None and self._measured_by(self._waiting_ns):
+            now, self._waiting_ns = self._waiting_ns, None
+            self._act(now)
+
+    def _measured_by(self, now_ns: int) -> bool:
+        """Whether every measurement the node has published by `now_ns` is here: those
+        stamped up to now - latency, on the sensor's period (learnt from its stamps)."""
+        stamps = self._sensed_ns + [_stamp_ns(m) for m in self._measurements]
+        stamps = sorted(set(stamps + [self._last_sensed_ns]) - {-1})
+        if len(stamps) < 2:
+            return True  # its period not known yet (before the line closes: nothing is sent)
+        period = stamps[1] - stamps[0]
+        latency = int(round(self.cfg.sensors.latency_s * 1e9))
+        due = (now_ns - latency + 1000) // period * period
+        return max(stamps) >= due - 1000
+
     def _on_state(self, key: str, msg) -> None:
         self._latest[key] = msg
         stamps = {_stamp_ns(m) for m in self._latest.values()}
@@ -163,26 +190,118 @@ class GncExample(Node):
         if now <= self._last_ns:
             return
         self._last_ns = now
+        if self.filter is not None and not self._measured_by(now):
+            self._waiting_ns = now  # acts when the measurement comes
+            return
         self._act(now)
 
+    # -- estimation ---------------------------------------------------------------------------
+    def _inputs(self, est: Estimate | None, chaser) -> tuple[np.ndarray, np.ndarray]:
+        """The tether's torque on the target (body axes) and the relative acceleration
+        (launcher) under the current tension, once the bridle is known (after closing)."""
+        if est is None or self._bridle_body is None:
+            return np.zeros(3), np.zeros(3)
+        p_c, q_c = chaser[0], chaser[1]
+        spool = p_c + quat_rotation(q_c) @ self.spool_body
+        r_t = est.rotation
+        bridle = p_c + est.position_m + r_t @ self._bridle_body
+        u = (spool - bridle) / max(float(np.linalg.norm(spool - bridle)), 1e-12)
+        tension = float(self._latest['tether'].effort[0])
+        torque = np.cross(self._bridle_body, tension * (r_t.T @ u))
+        accel = (tension * u / self.cfg.target.mass_kg
+                 - (self._force_n - tension * u) / self.cfg.chaser.mass_kg)
+        return torque, accel
+
+    def _estimate(self, now_ns: int, chaser) -> Estimate | None:
+        """The filter fed every measurement stamped up to now, carried to now."""
+        r_c = quat_rotation(chaser[1])
+        for msg in sorted(self._measurements, key=_stamp_ns):
+            p_rel, q_rel, v_rel, w = _odometry_arrays(msg)
+            torque, accel = self._inputs(self.filter.estimate, chaser)
+            self.filter.update(_stamp_ns(msg) * 1e-9, quat_mul(chaser[1], q_rel), w,
+                               r_c @ p_rel, r_c @ v_rel, torque_nm=torque, accel_mps2=accel)
+            self._sensed_ns = (self._sensed_ns + [_stamp_ns(msg)])[:2]
+            self._last_sensed_ns = _stamp_ns(msg)
+        self._measurements = []
+        torque, accel = self._inputs(self.filter.estimate, chaser)
+        return self.filter.predicted(now_ns * 1e-9, torque_nm=torque, accel_mps2=accel)
+
+    def _publish_estimate(self, est: Estimate, stamp, chaser, truth) -> None:
+        odom = Odometry()
+        odom.header.stamp, odom.header.frame_id = stamp, names.FRAME_ID
+        odom.child_frame_id = names.TARGET_FRAME
+        p = chaser[0] + est.position_m
+        pose = odom.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = map(float, p)
+        o = pose.orientation
+        o.w, o.x, o.y, o.z = map(float, est.quaternion)
+        v = est.rotation.T @ (est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2])
+        tw = odom.twist.twist
+        tw.linear.x, tw.linear.y, tw.linear.z = map(float, v)
+        tw.angular.x, tw.angular.y, tw.angular.z = map(float, est.omega_rad_s)
+        self.pub_estimate.publish(odom)
+        p_t, q_t, v_t, w_t = truth
+        error = np.concatenate([
+            attitude_error_rad(est.quaternion, q_t), est.omega_rad_s - w_t, p - p_t,
+            est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2] - quat_rotation(q_t) @ v_t])
+        msg = JointState(name=list(ERROR_NAMES), position=[float(x) for x in error])
+        msg.header.stamp, msg.header.frame_id = stamp, names.FRAME_ID
+        self.pub_error.publish(msg)
+
+    # -- the law ----------------------------------------------------------------------------
+    def _sense(self, position, quaternion, velocity_mps, omega_body, chaser) -> Sense:
+        """The built-in law's observation from the target's (estimated) state."""
+        p_c, q_c, v_c, w_c = chaser
+        r_c, r_t = quat_rotation(q_c), quat_rotation(quaternion)
+        spool = p_c + r_c @ self.spool_body
+        if self._bridle_body is None:  # at the closing the bridle faces the chaser
+            u = (spool - position) / float(np.linalg.norm(spool - position))
+            self._bridle_body = 0.5 * self.cfg.target.body_x_m * (r_t.T @ u)
+        return Sense(position, velocity_mps, r_t @ omega_body, r_t @ (self.inertia * omega_body),
+                     p_c, r_c @ v_c, r_c @ w_c, spool, r_c @ LAUNCH_AXIS,
+                     position + r_t @ self._bridle_body, self.cfg.target.mass_kg,
+                     self.cfg.chaser.mass_kg, self.chaser_inertia)
+
     def _act(self, now_ns: int) -> None:
-        p_t, r_t, w_t = _pose_and_rate(self._latest['target'])
-        p_c, _, _ = _pose_and_rate(self._latest['chaser'])
+        chaser = _odometry_arrays(self._latest['chaser'])
+        truth = _odometry_arrays(self._latest['target'])
+        stamp = self._latest['target'].header.stamp
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
-        force, winch = self.law.command(Measured(p_t, r_t, w_t, p_c, closed))
-        if winch is not None:
-            cmd = WrenchStamped()
-            cmd.header.stamp = self._latest['target'].header.stamp
-            cmd.header.frame_id = names.FRAME_ID
-            cmd.wrench.force.x, cmd.wrench.force.y, cmd.wrench.force.z = map(float, force)
-            self.pub_wrench.publish(cmd)
-            self.pub_winch.publish(Float64(data=winch))
+        sense = None
+        if self.filter is not None:
+            est = self._estimate(now_ns, chaser)
+            if est is not None:
+                self._publish_estimate(est, stamp, chaser, truth)
+                if closed:
+                    v_t = est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2]
+                    sense = self._sense(chaser[0] + est.position_m, est.quaternion, v_t,
+                                        est.omega_rad_s, chaser)
+        elif closed:
+            p_t, q_t, v_t, w_t = truth
+            sense = self._sense(p_t, q_t, quat_rotation(q_t) @ v_t, w_t, chaser)
+        if sense is not None:
+            if self._separation_ref_m is None:
+                self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
+                                                              - sense.target_position_m))
+            command, _ = saturate(detumble_command(self.cfg, sense, self._separation_ref_m),
+                                  self.limits)
+            self._send(command, stamp)
         if self.lockstep:
             if now_ns * 1e-9 >= self.stop_s - 1e-9:
                 self.done.set()
                 return
             self._step.call_async(Trigger.Request()).add_done_callback(self._stepped)
+
+    def _send(self, command: Command, stamp) -> None:
+        self._force_n = command.force_n
+        cmd = WrenchStamped()
+        cmd.header.stamp, cmd.header.frame_id = stamp, names.FRAME_ID
+        f, t = cmd.wrench.force, cmd.wrench.torque
+        f.x, f.y, f.z = map(float, command.force_n)
+        t.x, t.y, t.z = map(float, command.torque_nm)
+        self.pub_wrench.publish(cmd)
+        self.pub_winch.publish(Float64(data=float(command.winch_tension_n)))
 
     def _stepped(self, future) -> None:
         answer = future.result()
