@@ -168,8 +168,8 @@ def bag_of(mcap: Path) -> Path | None:
 
 def bag_files(path: Path) -> list[Path]:
     """The MCAP files of a run log, in order: a .mcap file given itself; a bag directory's
-    as its metadata.yaml lists them (a split bag: every finished file), without one (a killed
-    run) every .mcap file in it."""
+    as its metadata.yaml lists them (a split bag: every finished file), without one (killed
+    before its first split) its one .mcap file."""
     path = Path(path)
     if path.is_file():
         return [path]
@@ -189,10 +189,10 @@ def bag_files(path: Path) -> list[Path]:
             if not file.is_file():
                 raise LogError(f'{path}: {file.name}, listed in {METADATA_FILE}, is missing')
         return found
-    found = mcap_files(path)
-    if not found:
-        raise LogError(f'{path}: no {METADATA_FILE} and no .mcap file; expected a run log '
-                       'bag directory')
+    found = mcap_files(path)  # killed before its first split or its close: one file
+    if len(found) != 1:
+        raise LogError(f'{path}: no {METADATA_FILE} and {len(found)} .mcap files; expected a '
+                       'run log bag directory')
     return found
 
 
