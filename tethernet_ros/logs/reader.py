@@ -1,5 +1,5 @@
-"""A run log (bag directory, one file or split, or .mcap file) decoded into arrays (no rclpy: logs/decode.py): the
-input of replay and plots."""
+"""A run log (bag directory, one file or split, or .mcap file) decoded into arrays (no rclpy:
+logs/decode.py): the input of replay and plots."""
 from __future__ import annotations
 
 import json

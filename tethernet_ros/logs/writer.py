@@ -2,13 +2,13 @@
 
 A log is the directory `<name>/` holding `<name>_0.mcap` (split: `<name>_1.mcap`, ...) and
 rosbag2's `metadata.yaml`, written at each split and when closed (logs/bag.py; after a crash
-`tethernet log recover` writes it). Profile
-`ros2`, schemas `ros2msg` with the full concatenated definitions, messages `cdr`
-(rclpy's serialisation), channel metadata `offered_qos_profiles` and `topic_type_hash` as
-rosbag2 sets them. Chunks are zstd-compressed and closed when they reach `chunk_bytes` (of
-message data) or when `flush_s` of wall time has passed, and a closed chunk goes to the file
-at once (the writer's flush), so a SIGKILL loses at most the open chunk; `close()` (SIGINT, SIGTERM, divergence, end of run) writes the summary, the index
-and metadata.yaml.
+`tethernet log recover` writes it). Profile `ros2`, schemas `ros2msg` with the full
+concatenated definitions, messages `cdr` (rclpy's serialisation), channel metadata
+`offered_qos_profiles` and `topic_type_hash` as rosbag2 sets them. Chunks are
+zstd-compressed and closed when they reach `chunk_bytes` (of message data) or when `flush_s`
+of wall time has passed, and a closed chunk goes to the file at once (the writer's flush), so
+a SIGKILL loses at most the open chunk; `close()` (SIGINT, SIGTERM, divergence, end of run)
+writes the summary, the index and metadata.yaml.
 The run's configuration, package version and seed are the metadata record `tethernet_run`,
 so a run can be re-simulated from its log alone.
 """
