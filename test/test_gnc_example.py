@@ -16,7 +16,6 @@ from tethernet_ros.interface import (
     CHASER_WRENCH,
     DIAGNOSTICS,
     LAUNCH,
-    STEP,
     TARGET_ODOM,
     TARGET_RELATIVE,
     resolved,
@@ -84,14 +83,7 @@ def _separations_m(bag: dict) -> np.ndarray:
 
 
 def _built_in(results: dict) -> None:
-    node = Node(*BUILT_IN, 'node.step_periods:=100')
-    try:
-        assert node.trigger(LAUNCH).success
-        while 'finished' not in (answer := node.trigger(STEP)).message:
-            assert answer.success, answer.message
-    finally:
-        node.close()
-    results['built_in'] = node.bag()
+    test_gnc_ros.stepped_alone(results, 'built_in', *BUILT_IN)
 
 
 def _on_measurements(results: dict) -> None:

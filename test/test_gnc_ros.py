@@ -513,15 +513,20 @@ def _rates_deg_s(bag: dict) -> np.ndarray:
     return np.array(out)
 
 
-def _uncontrolled(results: dict) -> None:
-    node = Node(*TOWED, 'node.step_periods:=100')
+def stepped_alone(results: dict, key: str, *overrides: str) -> None:
+    """A lockstep run stepped to its end with no GNC node; its bag as results[key]."""
+    node = Node(*overrides, 'node.step_periods:=100')
     try:
         assert node.trigger(LAUNCH).success
         while 'finished' not in (answer := node.trigger(STEP)).message:
             assert answer.success, answer.message
     finally:
         node.close()
-    results['none'] = node.bag()
+    results[key] = node.bag()
+
+
+def _uncontrolled(results: dict) -> None:
+    stepped_alone(results, 'none', *TOWED)
 
 
 def _example(results: dict) -> None:
