@@ -18,10 +18,8 @@ sensor it flies on `~/target/odom` itself.
 The law is the built-in detumble controller's, capture/detumble.detumble_command, on a
 Sense built from the estimate: one law interface (Sense -> Command). Its separation hold
 (the thrust along the line matched to the mean tension, plus a PD on the separation) keeps
-the centres at their distance when it starts; the law this node flew before thrust a
-constant 10 N against a setpoint clipped asymmetrically about its mean (2 and 28 N about
-7.5 N) with no feedback on the separation, so the mean pull exceeded the thrust's share and
-the centres closed from 41 to 22 m in 60 s.
+the centres at their distance when it starts (docs/gnc.md, "The example GNC node": why an
+earlier law let them close).
 
 It acts on every complete state: the state topics at one stamp (and, with the sensor on,
 every measurement the node has published by then). With `lockstep` true it also drives
@@ -37,10 +35,8 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -56,8 +52,8 @@ from tethernet_ros.capture.estimator import (
     quat_mul,
     quat_rotation,
 )
-from tethernet_ros.config import FIELDS, Config
 from tethernet_ros.physics.target import build_target
+from tethernet_ros.ros.gnc_io import odometry_arrays, remote_config, stamp_ns
 
 GNC_NODE_NAME = 'tethernet_gnc_example'
 ESTIMATE_ODOM = '~/estimate/target_odom'  # the example node's own namespace
@@ -66,37 +62,6 @@ ERROR_NAMES = tuple(f'{part}_{axis}_{unit}' for part, unit in (
     ('attitude_error', 'rad'), ('rate_error', 'rad_s'), ('position_error', 'm'),
     ('velocity_error', 'mps')) for axis in 'xyz')
 LAUNCH_AXIS = np.array([1.0, 0.0, 0.0])  # the chaser's spool face normal, body axes
-PARAMS_S = 120.0  # failure deadline for the capture node's parameter service (its start)
-
-
-def _stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
-def _odometry_arrays(odom: Odometry):
-    """(position, quaternion w x y z, body-axes velocity, body rate) of an Odometry."""
-    p, q = odom.pose.pose.position, odom.pose.pose.orientation
-    v, w = odom.twist.twist.linear, odom.twist.twist.angular
-    return (np.array([p.x, p.y, p.z]), np.array([q.w, q.x, q.y, q.z]),
-            np.array([v.x, v.y, v.z]), np.array([w.x, w.y, w.z]))
-
-
-def remote_config(node: Node, timeout_s: float = PARAMS_S) -> Config:
-    """The configuration of the capture node `node` flies against, from its parameters
-    (GetParameters on `/tethernet_capture/get_parameters`)."""
-    client = node.create_client(GetParameters, f'{names.NODE_NAMESPACE}/get_parameters')
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        raise RuntimeError(f'{names.NODE_NAMESPACE}/get_parameters not offered')
-    keys = list(FIELDS)
-    future = client.call_async(GetParameters.Request(names=keys))
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
-    if future.result() is None:
-        raise RuntimeError('the capture node did not answer get_parameters')
-    values = {k: parameter_value_to_python(v) for k, v in zip(keys, future.result().values)}
-    node.destroy_client(client)
-    return Config().replace(**values)
-
-
 class GncExample(Node):
     """Subscribes to capture_node's state, publishes its commands (and steps it in lockstep)."""
 
@@ -172,7 +137,7 @@ class GncExample(Node):
     def _measured_by(self, now_ns: int) -> bool:
         """Whether every measurement the node has published by `now_ns` is here: those
         stamped up to now - latency, on the sensor's period (learnt from its stamps)."""
-        stamps = self._sensed_ns + [_stamp_ns(m) for m in self._measurements]
+        stamps = self._sensed_ns + [stamp_ns(m) for m in self._measurements]
         stamps = sorted(set(stamps + [self._last_sensed_ns]) - {-1})
         if len(stamps) < 2:
             return True  # its period not known yet (before the line closes: nothing is sent)
@@ -183,7 +148,7 @@ class GncExample(Node):
 
     def _on_state(self, key: str, msg) -> None:
         self._latest[key] = msg
-        stamps = {_stamp_ns(m) for m in self._latest.values()}
+        stamps = {stamp_ns(m) for m in self._latest.values()}
         if not self._launched or len(self._latest) < len(self.TOPICS) or len(stamps) != 1:
             return  # not a complete state at one instant yet
         now = stamps.pop()
@@ -215,13 +180,13 @@ class GncExample(Node):
     def _estimate(self, now_ns: int, chaser) -> Estimate | None:
         """The filter fed every measurement stamped up to now, carried to now."""
         r_c = quat_rotation(chaser[1])
-        for msg in sorted(self._measurements, key=_stamp_ns):
-            p_rel, q_rel, v_rel, w = _odometry_arrays(msg)
+        for msg in sorted(self._measurements, key=stamp_ns):
+            p_rel, q_rel, v_rel, w = odometry_arrays(msg)
             torque, accel = self._inputs(self.filter.estimate, chaser)
-            self.filter.update(_stamp_ns(msg) * 1e-9, quat_mul(chaser[1], q_rel), w,
+            self.filter.update(stamp_ns(msg) * 1e-9, quat_mul(chaser[1], q_rel), w,
                                r_c @ p_rel, r_c @ v_rel, torque_nm=torque, accel_mps2=accel)
-            self._sensed_ns = (self._sensed_ns + [_stamp_ns(msg)])[:2]
-            self._last_sensed_ns = _stamp_ns(msg)
+            self._sensed_ns = (self._sensed_ns + [stamp_ns(msg)])[:2]
+            self._last_sensed_ns = stamp_ns(msg)
         self._measurements = []
         torque, accel = self._inputs(self.filter.estimate, chaser)
         return self.filter.predicted(now_ns * 1e-9, torque_nm=torque, accel_mps2=accel)
@@ -263,8 +228,8 @@ class GncExample(Node):
                      self.cfg.chaser.mass_kg, self.chaser_inertia)
 
     def _act(self, now_ns: int) -> None:
-        chaser = _odometry_arrays(self._latest['chaser'])
-        truth = _odometry_arrays(self._latest['target'])
+        chaser = odometry_arrays(self._latest['chaser'])
+        truth = odometry_arrays(self._latest['target'])
         stamp = self._latest['target'].header.stamp
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
