@@ -18,8 +18,8 @@ import pytest
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from test_run_log import _read_all  # one MCAP file decoded by mcap-ros2-support
 
 from tethernet_ros import interface as names
 
@@ -47,16 +47,6 @@ def _info(bag):
 def _stats(path):
     with open(path, 'rb') as fh:
         return make_reader(fh).get_summary().statistics
-
-
-def _read_all(path):
-    """(topic -> [(log_time_ns, decoded)]) of one MCAP file, with mcap's seeking reader."""
-    out = defaultdict(list)
-    with open(path, 'rb') as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _schema, channel, message, decoded in reader.iter_decoded_messages():
-            out[channel.topic].append((message.log_time, decoded))
-    return out
 
 
 def _rosbags_decoded(bag):
