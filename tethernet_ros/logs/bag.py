@@ -94,14 +94,17 @@ def _qos(text: str) -> list:
     return profiles if isinstance(profiles, list) else []
 
 
-def _summary(mcap: Path):
+def summary_of(mcap: Path):
+    """The summary of a complete (indexed) MCAP file; LogError if it has none."""
     try:
         with open(mcap, 'rb') as fh:
             summary = make_reader(fh).get_summary()
     except (McapError, OSError, ValueError, EOFError) as exc:
-        raise LogError(f'{mcap}: not a complete MCAP file ({exc})') from None
+        raise LogError(f'{mcap}: not a complete MCAP file ({exc}); try '
+                       '`tethernet log recover`') from None
     if summary is None or summary.statistics is None:
-        raise LogError(f'{mcap}: no summary (the writer did not finish)')
+        raise LogError(f'{mcap}: no summary (the writer did not finish); try '
+                       '`tethernet log recover`')
     return summary
 
 
@@ -117,7 +120,7 @@ def bag_metadata(files: list[Path]) -> dict:
     topics: dict[str, dict] = {}
     entries, spans, total = [], [], 0
     for mcap in files:
-        summary = _summary(mcap)
+        summary = summary_of(mcap)
         stats = summary.statistics
         for cid, ch in sorted(summary.channels.items()):
             entry = topics.setdefault(ch.topic, {'topic_metadata': {

@@ -19,10 +19,12 @@ from tethernet_ros.config import Config, load_config
 from tethernet_ros.logs.bag import (
     LogError,
     bag_files,
+    bag_metadata,
     bag_of,
     create_bag,
     mcap_files,
     mcap_path,
+    summary_of,
     write_metadata,
 )
 from tethernet_ros.logs.writer import METADATA_RESULT, METADATA_RUN
@@ -66,46 +68,21 @@ def logged_config(path: Path, meta: dict | None = None) -> Config:
     return load_config(text=meta[METADATA_RUN]['config_yaml'])
 
 
-def _summary(path: Path):
-    try:
-        with open(path, 'rb') as fh:
-            summary = make_reader(fh).get_summary()
-    except (McapError, OSError, ValueError, EOFError) as exc:
-        raise LogError(f'{path}: not a complete MCAP file ({exc}); try '
-                       '`tethernet log recover`') from None
-    if summary is None or summary.statistics is None:
-        raise LogError(f'{path}: no summary (the writer did not finish); try '
-                       '`tethernet log recover`')
-    return summary
-
-
 def info(path: Path) -> dict:
     """Topics, counts, duration, configuration summary and result of a complete log (every
     file of a split bag)."""
     files = bag_files(path)
-    topics: dict[str, dict] = {}
-    messages, start, end = 0, None, None
-    for file in files:
-        summary = _summary(file)
-        stats = summary.statistics
-        for cid, count in sorted(stats.channel_message_counts.items()):
-            channel = summary.channels[cid]
-            entry = topics.setdefault(channel.topic, {
-                'type': summary.schemas[channel.schema_id].name, 'messages': 0})
-            entry['messages'] += count
-        if stats.message_count:
-            messages += stats.message_count
-            start = min(start, stats.message_start_time) if start is not None \
-                else stats.message_start_time
-            end = max(end, stats.message_end_time) if end is not None \
-                else stats.message_end_time
+    bag_meta = bag_metadata(files)['rosbag2_bagfile_information']  # as metadata.yaml has it
+    topics = {t['topic_metadata']['name']: {'type': t['topic_metadata']['type'],
+                                            'messages': t['message_count']}
+              for t in bag_meta['topics_with_message_count']}
     meta = read_metadata(path)
     cfg = logged_config(path, meta)
     result = json.loads(meta[METADATA_RESULT]['json']) if METADATA_RESULT in meta else None
     bag = bag_of(files[0])
     return {'path': str(files[0]), 'bag': str(bag) if bag else None,
-            'files': [str(f) for f in files], 'messages': messages,
-            'duration_s': (end - start) / 1e9 if messages else 0.0,
+            'files': [str(f) for f in files], 'messages': bag_meta['message_count'],
+            'duration_s': bag_meta['duration']['nanoseconds'] / 1e9,
             'topics': topics, 'source': meta[METADATA_RUN].get('source'),
             'package_version': meta[METADATA_RUN].get('package_version'),
             'config': {'seed': cfg.run.seed, 'launch.block_mass_kg': cfg.launch.block_mass_kg,
@@ -119,11 +96,10 @@ def info(path: Path) -> dict:
 
 def _complete(path: Path) -> bool:
     try:
-        with open(path, 'rb') as fh:
-            summary = make_reader(fh).get_summary()
-    except (McapError, OSError, ValueError, EOFError):
+        summary_of(path)
+    except LogError:
         return False
-    return summary is not None and summary.statistics is not None
+    return True
 
 
 def recover(broken: Path, fixed: Path) -> str:

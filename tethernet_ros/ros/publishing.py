@@ -115,11 +115,14 @@ class Publishing:
         if force:
             self._schedule.sent(name, rate_hz, now)
             return True
-        run = self.run
         if self.cfg.node.lockstep and name != 'diagnostics':  # on simulated time: periods
-            period_s = run.stride * run.solver.dt_s
-            return (run.solver.steps // run.stride) % max(1, round(1.0 / (rate_hz * period_s))) == 0
+            return (self.run.solver.steps // self.run.stride) % self._periods(rate_hz) == 0
         return self._schedule.due(name, rate_hz, now, 1.0 / self.cfg.node.step_rate_hz)
+
+    def _periods(self, rate_hz: float) -> int:
+        """Control periods (record intervals of simulated time) between messages at rate_hz."""
+        run = self.run
+        return max(1, round(1.0 / (rate_hz * run.stride * run.solver.dt_s)))
 
     def _publish_due(self, now: float, *, clock: bool = True) -> None:
         """/clock and the messages whose rate says they are due, their build time accounted."""
@@ -210,8 +213,7 @@ class Publishing:
         run, s = self.run, self.run.solver
         if self.sensor is None or run.state == 'idle' or s.steps % run.stride:
             return
-        every = max(1, round(1.0 / (run.cfg.sensors.rate_hz * run.stride * s.dt_s)))
-        if self.sensor.wants(s.steps // run.stride, every):
+        if self.sensor.wants(s.steps // run.stride, self._periods(run.cfg.sensors.rate_hz)):
             self.sensor.sample(run.time_s, bodies.body_state(s.tstate, s.tparams),
                                bodies.body_state(s.rig.chaser, s.rig.chaser_params))
 
