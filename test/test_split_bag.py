@@ -18,8 +18,7 @@ import pytest
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from rosbags.highlevel import AnyReader
-from test_run_log import _read_all  # one MCAP file decoded by mcap-ros2-support
+from test_run_log import _read_all, _rosbags_decoded  # mcap-ros2's and rosbags' reads
 
 from tethernet_ros import interface as names
 
@@ -47,15 +46,6 @@ def _info(bag):
 def _stats(path):
     with open(path, 'rb') as fh:
         return make_reader(fh).get_summary().statistics
-
-
-def _rosbags_decoded(bag):
-    """Topic -> [(log_time_ns, message)] for every message of the bag, decoded by rosbags."""
-    decoded = defaultdict(list)
-    with AnyReader([bag]) as reader:
-        for conn, stamp, raw in reader.messages():
-            decoded[conn.topic].append((stamp, reader.deserialize(raw, conn.msgtype)))
-    return decoded
 
 
 @pytest.fixture(scope='module')
