@@ -1,8 +1,11 @@
-# A Monte Carlo capture campaign: the default mission (below, as for the node) plus the
-# dispersions of the hardware and the target in `tethernet_campaign`. Every run draws from its
-# own generator seeded by (seed, run index): reproducible, any run re-simulable alone.
+# A Monte Carlo campaign of the whole mission: the default mission (below, as
+# config/default.yaml: 180 s, the closing line, the main tether and the detumble controller)
+# plus the dispersions of the hardware and the target in `tethernet_campaign`. Every run draws
+# from its own generator seeded by (seed, run index): reproducible, any run re-simulable alone.
 # A run counts as a capture when it ends `secured` (closed around the body and held, no wing
-# strike): the line closes about 5.5 s after launch, so the runs last 10 s.
+# strike; the line closes about 5.5 s after launch); `tethernet report` adds the towed phase:
+# the residual rate, the runs detumbled and when, the closest approach, the share asleep.
+# `--set solver.duration_s=10` judges the securing alone, at about 1/11 of the cost.
 # `tethernet campaign --config config/campaign.yaml --runs 200 --seed 1 --out campaign`
 tethernet_campaign:
   runs: 200
@@ -57,7 +60,7 @@ tethernet_capture:
       dt_s: 0.0
       cfl_fraction: 0.9
       damping_ratio: 0.03
-      duration_s: 10.0
+      duration_s: 180.0
       record_interval_s: 0.01
     contact:
       self_enabled: true
@@ -86,22 +89,89 @@ tethernet_capture:
     capture:
       wrap_blocks: 8
       wrap_contact_s: 0.5
+      release_s: 1.0
+    closing:
+      enabled: true
+      ring_every: 2
+      winch_blocks: all
+      diameter_m: 0.001
+      modulus_pa: 59.5e+6
+      ring_friction: 0.0
+      reel_speed_mps: 5.0
+      stall_tension_n: 15.0
+      min_length_m: 3.0
+      trigger: blocks
+      delay_s: 0.5
+      trigger_blocks: 8
+      closed_speed_fraction: 0.05
+    tether:
+      enabled: true
+      diameter_m: 0.002
+      modulus_pa: 59.5e+6
+      bridle_radius_m: 1.6
+      brake_force_n: 0.5
+      tension_limit_n: 30.0
+      tension_setpoint_n: 10.0
+      winch_speed_mps: 3.0
+      min_length_m: 20.0
+      setpoint_min_n: 1.0
+    chaser:
+      mass_kg: 500.0
+      size_m: 1.5
+      recoil: true
+      max_force_n: 40.0
+      max_torque_nm: 10.0
+      safe_distance_m: 20.0
+    towing:
+      delay_s: 2.0
+      ramp_s: 2.0
+      force_n: 10.0
+    detumble:
+      enabled: true
+      done_rate_deg_s: 0.0
+      mean_tension_n: 15.5
+      tension_swing_n: 14.0
+      swing_speed_mps: 0.02
+      hold_gain_per_s2: 0.01
+      hold_damping_per_s: 0.15
+      attitude_gain_per_s2: 0.05
+      attitude_damping_per_s: 0.5
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0
     run:
       seed: 0
       ensemble: 1
+    sensors:
+      enabled: false
+      rate_hz: 10.0
+      latency_s: 0.1
+      seed: 0
+      position_noise_m: 0.05
+      position_bias_m: 0.02
+      attitude_noise_rad: 0.01
+      attitude_bias_rad: 0.005
+      velocity_noise_mps: 0.01
+      velocity_bias_mps: 0.0
+      rate_noise_rad_s: 0.002
+      rate_bias_rad_s: 0.001
     node:
-      real_time_factor: 1.0
+      real_time_factor: 2.0
       step_rate_hz: 100.0
       markers_rate_hz: 30.0
       blocks_rate_hz: 100.0
       metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0
+      state_rate_hz: 100.0
+      lockstep: false
+      step_periods: 1
+      command_timeout_s: 0.5
+      command_fallback: builtin
     log:
       enabled: true
       directory: runs
       flush_s: 1.0
       chunk_kib: 256
+      max_bag_duration_s: 0.0
+      max_bag_size_mb: 0.0
