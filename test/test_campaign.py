@@ -17,7 +17,9 @@ from tethernet_ros.rehearsal.campaign import (
     run_campaign,
     run_one,
     summarise,
+    wilson,
 )
+from tethernet_ros.rehearsal.report import write_report
 from tethernet_ros.rehearsal.sweep import parse_vary, run_sweep
 
 from conftest import CONFIG_DIR, series, visible_axes
@@ -53,6 +55,16 @@ def test_sweep_rows_equal_single_runs(paper_config_path, tmp_path, drawn):
         assert ax.get_xlim()[0] <= 0.0 and ax.get_xlim()[1] >= first_seed[0].time_s[-1]
     assert [t.get_text() for t in area_ax.get_legend().get_texts()] == [
         'launch.speed_mps=25.0', 'launch.speed_mps=35.0']
+
+
+def test_the_shipped_campaign_flies_the_whole_default_mission():
+    spec = parse_spec(CAMPAIGN)
+    assert spec.config.flat() == load_config(CONFIG_DIR / 'default.yaml').flat()
+    assert spec.config.solver.duration_s == 180.0 and spec.config.detumble.enabled
+    assert spec.runs == 200 and {d.key for d in spec.dispersions} == {
+        'launch.block_mass_kg', 'launch.speed_mps', 'launch.angle_deg', 'pointing_deg',
+        'target.spin_rate_deg_s', 'target.spin_axis_x', 'target.spin_axis_y',
+        'target.distance_m'}
 
 
 def test_runs_are_drawn_from_their_own_seed():
@@ -152,6 +164,13 @@ def test_report_from_a_campaign_and_a_sweep(tmp_path, paper_config_path, drawn, 
     np.testing.assert_array_equal(recoil, [r['recoil_impulse_total_ns'] for r in rows])
     np.testing.assert_array_equal(area, [r['max_area_m2'] for r in rows])
     assert recoil[0] < recoil[1]  # heavier blocks, more recoil at the same speed
+    # the towed phase of the three runs: their residual rates, in the table and the figure
+    runs = list(completed(tmp_path / 'results.jsonl').values())
+    rates = [r['outcome']['residual_rate_deg_s'] for r in runs]
+    assert f'| residual_rate_deg_s | {np.median(rates):.3f} |' in md
+    # net_asleep_share: a row exactly when the runs' outcomes have the key
+    assert ('| net_asleep_share |' in md) == any('net_asleep_share' in r['outcome'] for r in runs)
+    assert sum(p.get_height() for p in visible_axes(drawn['campaign.png'])[2].patches) == 3
 
 
 def test_campaign_on_an_existing_cluster_via_scheduler(tmp_path):
@@ -176,6 +195,58 @@ def test_capture_probability_counts_only_secured_runs():
     report = summarise(rows)
     assert report['secured'] == 2 and report['capture_probability'] == 0.5
     assert [r['index'] for r in report['failed_runs']] == [1, 2]
+
+
+def _towed_row(i, residual, detumbled, closest, asleep):
+    outcome = {'result': 'secured', 'residual_rate_deg_s': residual, 'detumbled_s': detumbled,
+               'closest_approach_m': closest,
+               'closest_approach_unsafe': closest < 20.0}  # chaser.safe_distance_m
+    if asleep is not None:
+        outcome['net_asleep_share'] = asleep
+    return {'index': i, 'outcome': outcome, 'overrides': {}, 'blocks': {}, 'stowed_seed': i,
+            'indices': dict.fromkeys(('max_long_side_m', 'max_short_side_m', 'max_area_m2',
+                                      'deployment_distance_m'), 1.0)}
+
+
+@pytest.mark.parametrize('asleep', [True, False])
+def test_report_gives_the_towed_phase_of_the_runs(tmp_path, drawn, asleep):
+    """Ten runs built by hand: residual rates 1 to 10 deg/s (out of order), four detumbled
+    (100 to 160 s), two chasers within the 20 m safe distance; with or without the share
+    asleep (an outcome key only a towing model has)."""
+    rates = [7.0, 2.0, 10.0, 5.0, 1.0, 9.0, 3.0, 6.0, 8.0, 4.0]
+    detumbled = [100.0, None, None, 120.0, None, 140.0, None, 160.0, None, None]
+    closest = [40.0, 15.0, 38.0, 39.0, 18.0, 41.0, 42.0, 40.5, 39.5, 38.5]
+    rows = [_towed_row(i, r, d, c, 0.05 * i if asleep else None)
+            for i, (r, d, c) in enumerate(zip(rates, detumbled, closest, strict=True))]
+    (tmp_path / 'results.jsonl').write_text(''.join(json.dumps(r) + '\n' for r in rows))
+    report = summarise(rows)
+    (tmp_path / 'campaign.json').write_text(json.dumps(report))
+    towed = report['detumble']
+    # numpy's linear percentiles of 1..10: p10 = 1 + 0.9, p90 = 9 + 0.1
+    rate = towed['residual_rate_deg_s']
+    assert (rate['median'], rate['p10'], rate['p90'], rate['min'], rate['max'],
+            rate['count']) == pytest.approx((5.5, 1.9, 9.1, 1.0, 10.0, 10))
+    assert towed['detumbled_runs'] == 4 and towed['detumbled_fraction'] == 0.4
+    assert towed['detumbled_fraction_95ci'] == pytest.approx(wilson(4, 10))
+    assert towed['detumbled_s']['median'] == 130.0 and towed['detumbled_s']['count'] == 4
+    assert towed['closest_approach_m']['min'] == 15.0 and towed['unsafe_approach_runs'] == 2
+    assert (towed['net_asleep_share'] is not None) == asleep
+    write_report(tmp_path)
+    md = (tmp_path / 'report.md').read_text()
+    assert '| residual_rate_deg_s | 5.500 | 1.900 | 9.100 | 1.000 | 10.000 | 10 |' in md
+    assert '| detumbled_s | 130.000 | 106.000 | 154.000 | 100.000 | 160.000 | 4 |' in md
+    assert '| closest_approach_m | 39.250 |' in md
+    assert '4 of 10 runs, fraction **0.400** (95 % Wilson interval 0.168 to 0.687)' in md
+    assert 'chaser.safe_distance_m: 2 of 10 runs' in md
+    # shares 0, 0.05, ..., 0.45: median 0.225
+    assert ('| net_asleep_share | 0.225 |' in md) == asleep
+    assert ('net_asleep_share' in md) == asleep
+    # the residual-rate histogram: every run once, over their range
+    _outcomes, _areas, histogram = visible_axes(drawn['campaign.png'])
+    bars = histogram.patches
+    assert sum(b.get_height() for b in bars) == 10
+    assert bars[0].get_x() == 1.0
+    assert bars[-1].get_x() + bars[-1].get_width() == pytest.approx(10.0, rel=1e-12)
 
 
 def test_sweep_over_closing_delay_and_winch_speed(tmp_path, drawn):

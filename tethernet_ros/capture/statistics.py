@@ -13,6 +13,17 @@ def value_stats(values: list[float]) -> dict[str, float] | None:
             'min': float(arr.min()), 'max': float(arr.max()), 'count': int(arr.size)}
 
 
+def distribution_stats(values: list[float]) -> dict[str, float] | None:
+    """value_stats with the median and the 10th and 90th percentiles (p10, p90; linear
+    interpolation between the sorted values)."""
+    stats = value_stats(values)
+    if stats is None:
+        return None
+    arr = np.array([v for v in values if v is not None], float)
+    p10, median, p90 = np.percentile(arr, [10.0, 50.0, 90.0])
+    return {**stats, 'median': float(median), 'p10': float(p10), 'p90': float(p90)}
+
+
 def _outcome_stats(outcomes: list[dict]) -> dict:
     """Counts of each result, fractions of the flags, statistics of the numbers."""
     out: dict = {'results': {}}

@@ -215,8 +215,11 @@ def sweep_curves(curves, cfg: Config, path: Path) -> Path:
 
 
 def campaign_figure(report: dict, rows: list[dict], path: Path) -> Path:
-    """Outcome breakdown and the distribution of the largest area over a campaign."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    """Outcome breakdown and the distributions of the largest area and, when the runs have
+    it, of the residual rate (the target's largest over each run's last 10 s)."""
+    rates = [o['residual_rate_deg_s'] for o in (r.get('outcome') or {} for r in rows)
+             if o.get('residual_rate_deg_s') is not None]
+    fig, axes = plt.subplots(1, 3 if rates else 2, figsize=(16 if rates else 11, 4))
     names = list(report['outcomes'])
     axes[0].bar(names, [report['outcomes'][n] for n in names], color='tab:blue')
     lo, hi = report['capture_probability_95ci']
@@ -225,6 +228,10 @@ def campaign_figure(report: dict, rows: list[dict], path: Path) -> Path:
     axes[1].hist([r['indices']['max_area_m2'] for r in rows], bins=20, color='tab:green')
     axes[1].set_xlabel('max deployment area (m$^2$)')
     axes[1].set_ylabel('runs')
+    if rates:
+        axes[2].hist(rates, bins=20, color='tab:orange')
+        axes[2].set_xlabel('residual rate, largest over the last 10 s (deg/s)')
+        axes[2].set_ylabel('runs')
     return _save(fig, path, 110)
 
 

@@ -49,8 +49,9 @@ from tethernet_ros.physics.model import N_BLOCKS
 
 POINTING = 'pointing_deg'  # launcher pointing error: yaw and pitch, each drawn alike
 POINTING_LIMIT_DEG = 45.0  # |yaw|, |pitch| at most this (a normal draw is clipped to it)
-# the outcome keys of the towed phase a campaign summarises (statistics over the runs)
-DETUMBLE_KEYS = ('residual_rate_deg_s', 'detumbled_s', 'closest_approach_m')
+# the outcome keys of the towed phase a campaign summarises (distributions over the runs;
+# a key no run's outcome has, such as net_asleep_share before a towing model, gives None)
+DETUMBLE_KEYS = ('residual_rate_deg_s', 'detumbled_s', 'closest_approach_m', 'net_asleep_share')
 PER_BLOCK_KEYS = ('launch.block_mass_kg', 'launch.speed_mps')
 SECTION = 'tethernet_campaign'
 SECTION_KEYS = ('runs', 'seed', 'dispersions')
@@ -385,7 +386,8 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def summarise(rows: list[dict]) -> dict:
     """Capture probability (the fraction of runs `secured`: closed around the body and held
-    to the end, no wing strike) with its Wilson interval, outcomes, index statistics."""
+    to the end, no wing strike) with its Wilson interval, outcomes, index statistics and the
+    towed phase (`towed_phase`)."""
     from tethernet_ros.capture.statistics import value_stats as _stats
     n = len(rows)
     results = [((r['outcome'] or {}).get('result') or 'no target') for r in rows]
@@ -398,11 +400,23 @@ def summarise(rows: list[dict]) -> dict:
                'blocks': r['blocks'], 'stowed_seed': r['stowed_seed']}
               for r, res in zip(rows, results) if res != SECURED]
     lo, hi = wilson(secured, n)
-    outcomes = [r['outcome'] or {} for r in rows]
-    detumble = {k: _stats([o.get(k) for o in outcomes]) for k in DETUMBLE_KEYS}
-    detumble['detumbled_runs'] = sum(o.get('detumbled_s') is not None for o in outcomes)
-    detumble['unsafe_approach_runs'] = sum(bool(o.get('closest_approach_unsafe'))
-                                           for o in outcomes)
     return {'runs': n, 'secured': secured, 'capture_probability': secured / n if n else 0.0,
             'capture_probability_95ci': [lo, hi], 'outcomes': breakdown, 'indices': indices,
-            'detumble': detumble, 'failed_runs': failed}
+            'detumble': towed_phase(rows), 'failed_runs': failed}
+
+
+def towed_phase(rows: list[dict]) -> dict:
+    """The towed phase over all the runs: the distribution (`distribution_stats`, None where
+    no run has a value) of each of DETUMBLE_KEYS; the runs detumbled (`detumbled_s` set),
+    their fraction with its Wilson interval; the runs whose chaser came closer to the target
+    than chaser.safe_distance_m."""
+    from tethernet_ros.capture.statistics import distribution_stats
+    n = len(rows)
+    outcomes = [r.get('outcome') or {} for r in rows]
+    out = {k: distribution_stats([o.get(k) for o in outcomes]) for k in DETUMBLE_KEYS}
+    detumbled = sum(o.get('detumbled_s') is not None for o in outcomes)
+    out.update(detumbled_runs=detumbled, detumbled_fraction=detumbled / n if n else 0.0,
+               detumbled_fraction_95ci=list(wilson(detumbled, n)),
+               unsafe_approach_runs=sum(bool(o.get('closest_approach_unsafe'))
+                                        for o in outcomes))
+    return out

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from tethernet_ros.errors import InputError
-from tethernet_ros.rehearsal.campaign import completed
+from tethernet_ros.rehearsal.campaign import DETUMBLE_KEYS, completed, towed_phase
 from tethernet_ros.rehearsal.sweep import COLUMNS, markdown_table
 
 CAMPAIGN_KEYS = ('runs', 'capture_probability', 'capture_probability_95ci', 'outcomes',
@@ -77,17 +77,7 @@ def write_report(directory: Path) -> list[Path]:
             if s:
                 parts.append(f"| {key} | {s['mean']:.3f} | {s['sd']:.3f} | {s['min']:.3f} | "
                              f"{s['max']:.3f} |")
-        detumble = report.get('detumble') or {}
-        stats = {k: detumble.get(k) for k in ('residual_rate_deg_s', 'detumbled_s',
-                                                'closest_approach_m')}
-        if any(stats.values()):
-            parts += ['', '| towed phase | mean | sd | min | max | runs |',
-                      '|---|---|---|---|---|---|']
-            parts += [f"| {k} | {v['mean']:.3f} | {v['sd']:.3f} | {v['min']:.3f} | "
-                      f"{v['max']:.3f} | {v['count']} |" for k, v in stats.items() if v]
-            parts += ['', f"Detumbled: {detumble.get('detumbled_runs', 0)} of "
-                      f"{report['runs']} runs; chaser closer than its safe distance: "
-                      f"{detumble.get('unsafe_approach_runs', 0)}."]
+        parts += _towed_phase(towed_phase(rows), len(rows))
         parts += ['', f'![campaign]({fig.name})', '', f"Runs not secured: "
                   f"{len(report['failed_runs'])} (parameters in campaign.json, `failed_runs`)."]
     if sweep_rows is not None:
@@ -106,6 +96,32 @@ def write_report(directory: Path) -> list[Path]:
     page = directory / 'report.html'
     page.write_text(_html(text))
     return [md, page]
+
+
+def _towed_phase(towed: dict, runs: int) -> list[str]:
+    """The towed phase's lines of a campaign report (none if no run has a target's rate):
+    each outcome key's distribution over the runs (a key no run has, no row), the runs
+    detumbled and those whose chaser came within its safe distance."""
+    stats = {k: towed[k] for k in DETUMBLE_KEYS if towed.get(k)}
+    if 'residual_rate_deg_s' not in stats:
+        return []
+    lo, hi = towed['detumbled_fraction_95ci']
+    lines = ['', f'Towed phase over all {runs} runs (10th and 90th percentiles; the runs column '
+             'counts those with a value):', '',
+             '| towed phase | median | 10th | 90th | min | max | runs |',
+             '|---|---|---|---|---|---|---|']
+    lines += [f"| {k} | {v['median']:.3f} | {v['p10']:.3f} | {v['p90']:.3f} | {v['min']:.3f} | "
+              f"{v['max']:.3f} | {v['count']} |" for k, v in stats.items()]
+    lines += ['', f"Detumbled (the 10 s envelope of the target's rate below "
+              f"detumble.done_rate_deg_s to the end; detumbled_s, from when): "
+              f"{towed['detumbled_runs']} of {runs} runs, fraction "
+              f"**{towed['detumbled_fraction']:.3f}** (95 % Wilson interval {lo:.3f} to "
+              f"{hi:.3f}). Chaser closer to the target than chaser.safe_distance_m: "
+              f"{towed['unsafe_approach_runs']} of {runs} runs."]
+    if 'net_asleep_share' in stats:
+        lines += ['', "net_asleep_share: the share of a run's simulated time the net rode "
+                  "the target's frame, frozen."]
+    return lines
 
 
 def _html(markdown: str) -> str:
