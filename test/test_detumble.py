@@ -6,10 +6,13 @@ import pytest
 from tethernet_ros.capture.detumble import (
     ENVELOPE_S,
     Sense,
+    axial_rate_deg_s,
     detumble_command,
     line_and_swing,
     momentum_shares,
+    out_of_reach,
     rate_envelope,
+    reach_outcome,
 )
 from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
@@ -121,6 +124,46 @@ def test_momentum_shares_along_the_line_and_the_bridle_axis():
     assert shares == {'along_line': pytest.approx(0.168), 'along_bridle_axis': pytest.approx(0.6)}
     assert momentum_shares(sense(momentum=(0.0, 0.0, 0.0))) == {
         'along_line': 0.0, 'along_bridle_axis': 0.0}
+
+
+def test_the_axial_rate_is_the_spin_about_the_centre_to_bridle_axis():
+    """The target at the origin, the bridle 4 m along +y (|r| = 4: the axis is r / |r|).
+    Spinning purely about that axis (either sense): the axial rate is the whole rate;
+    spinning about z or x, across it: none; omega = (0.3, 0.4, 0) rad/s: the 0.4 along y."""
+    bridle = (0.0, 4.0, 0.0)
+    for omega in ((0.0, 0.2, 0.0), (0.0, -0.2, 0.0)):
+        s = sense(omega=omega, bridle=bridle)
+        assert axial_rate_deg_s(s) == pytest.approx(np.degrees(0.2), rel=1e-12)
+        assert axial_rate_deg_s(s) == pytest.approx(
+            np.degrees(np.linalg.norm(s.target_omega_rad_s)), rel=1e-12)
+    for omega in ((0.0, 0.0, 0.2), (0.2, 0.0, 0.0)):
+        assert axial_rate_deg_s(sense(omega=omega, bridle=bridle)) == 0.0
+    s = sense(omega=(0.3, 0.4, 0.0), bridle=bridle)
+    assert axial_rate_deg_s(s) == pytest.approx(np.degrees(0.4), rel=1e-12)
+    assert out_of_reach(s) == {
+        'momentum_along_line': momentum_shares(s)['along_line'],
+        'momentum_along_bridle_axis': momentum_shares(s)['along_bridle_axis'],
+        'target_axial_rate_deg_s': axial_rate_deg_s(s)}
+
+
+def test_the_outcome_keeps_the_last_10_s_axial_rate_and_every_nth_share():
+    """Samples every 0.5 s from a closing at 5 s to 30 s: the axial rate 20 deg/s until
+    15 s, then 1 deg/s but for 3 deg/s at 21 s and at 19.5 s (outside the last ENVELOPE_S:
+    10 s before 30 s). axial_rate_deg_s is the largest over 20-30 s: 3 (not 20, and not the
+    instant's 1); the shares every 4th sample: at 5, 7, 9, ... s, as given."""
+    t = np.arange(5.0, 30.01, 0.5)
+    axial = np.where(t < 15.0, 20.0, 1.0)
+    axial[np.isin(t, (19.5, 21.0))] = 3.0
+    samples = [{'momentum_along_line': 0.01 * k, 'momentum_along_bridle_axis': 0.5 - 0.01 * k,
+                'target_axial_rate_deg_s': a} for k, a in enumerate(axial)]
+    out = reach_outcome(t, samples, 4)
+    assert out['axial_rate_deg_s'] == 3.0
+    shares = out['momentum_shares']
+    assert shares['time_s'] == t[::4].tolist() and shares['time_s'][:3] == [5.0, 7.0, 9.0]
+    assert shares['along_line'] == [0.01 * k for k in range(0, len(t), 4)]
+    assert shares['along_bridle_axis'] == [0.5 - 0.01 * k for k in range(0, len(t), 4)]
+    assert reach_outcome(np.zeros(0), [], 4) == {'axial_rate_deg_s': None,
+                                                 'momentum_shares': None}
 
 
 def test_the_rate_envelope_and_the_detumbled_instant():

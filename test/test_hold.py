@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from tethernet_ros.capture.detumble import out_of_reach
 from tethernet_ros.capture.run import CLOSING, SECURED, TOWING, CaptureRun, RunStateError
 from tethernet_ros.capture.simulation import simulate
 from tethernet_ros.config import load_config
@@ -60,6 +61,21 @@ def test_simulate_reports_the_same_outcome_as_the_run(mission_10s):
     run, _, _, _ = mission_10s
     cfg = load_config(MISSION, ['solver.duration_s=10'])
     assert simulate(cfg).outcome == run.outcome()
+
+
+def test_the_metrics_carry_what_a_single_tether_does_not_reach(mission_10s):
+    """CaptureRun.metrics (the node's ~/metrics): once the line has closed, out_of_reach of
+    the last record instant (here the run's end), the values the outcome's axial rate is the
+    envelope of; before the closing (a run at t = 0) -1, a value the run does not have yet."""
+    run = mission_10s[0]
+    reach = out_of_reach(run._sense())
+    assert set(reach) == {'momentum_along_line', 'momentum_along_bridle_axis',
+                          'target_axial_rate_deg_s'}
+    metrics = run.metrics()
+    assert {k: metrics[k] for k in reach} == reach == run.out_of_reach()
+    assert run.outcome()['axial_rate_deg_s'] >= reach['target_axial_rate_deg_s'] > 0.0
+    fresh = CaptureRun(run.cfg)
+    assert fresh.out_of_reach() == {} and all(fresh.metrics()[k] == -1.0 for k in reach)
 
 
 def test_close_command_refusals_and_start():

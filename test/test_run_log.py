@@ -465,3 +465,97 @@ def test_sequence_times_follow_the_capture():
     assert [t for t, _ in times] == pytest.approx([1, 2, 3, 4, 5.4, tow, (tow + 20) / 2, 20])
     assert times[-1][1] == 'end (secured)'
     assert [t for t, _ in sequence_times(3.0, {'result': 'captured'}, cfg)] == [1, 2, 3]
+
+
+# -- what a single tether does not reach, over the tow ---------------------------------------
+
+TOWED_S = 10.0  # the line closes at 5.66 s (default mission, seed 0): 4.3 s of samples
+REACH = ('momentum_along_line', 'momentum_along_bridle_axis', 'target_axial_rate_deg_s')
+
+
+@pytest.fixture(scope='module')
+def towed_log(tmp_path_factory):
+    bag = tmp_path_factory.mktemp('towed') / 'run'
+    proc = _cli('simulate', '--mcap', str(bag), '--json', '--set',
+                f'solver.duration_s={TOWED_S}')
+    assert proc.returncode == 0, proc.stderr
+    return bag, json.loads(proc.stdout)['outcome']
+
+
+def _metrics(topics):
+    """~/metrics as (stamps s, name -> values), one row a record instant."""
+    import numpy as np
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                       for _, m in topics[METRICS]])
+    table = np.array([m.position for _, m in topics[METRICS]])
+    return stamps, {n: table[:, k] for k, n in enumerate(topics[METRICS][0][1].name)}
+
+
+def test_the_outcome_and_the_bag_carry_the_shares_over_time_and_the_axial_rate(towed_log):
+    """`simulate --json`'s outcome: momentum_shares from the closing (its first sample the
+    closing's shares) every SHARES_EVERY_S (to one record interval, 10.01 ms); the bag's
+    ~/metrics: the three out_of_reach values, -1 before the closing, at every series instant
+    the outcome's own values (the same floats), and axial_rate_deg_s the largest logged axial
+    rate over the last 10 s. At the last markers instant the logged axial rate against the
+    bag's own state: |omega . r| / |r|, omega from the target's odometry (body rates turned
+    into the launcher frame), r from its centre to the main tether marker's bridle end
+    (1e-9 relative: float64 messages, another route to the same numbers)."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from tethernet_ros.capture.detumble import ENVELOPE_S, SHARES_EVERY_S
+    bag, outcome = towed_log
+    shares = outcome['momentum_shares']
+    assert outcome['result'] == 'secured' and outcome['closed_s'] < TOWED_S - 4.0
+    assert shares['time_s'][0] == outcome['closed_s']
+    assert shares['along_line'][0] == outcome['momentum_along_line_at_closing']
+    assert shares['along_bridle_axis'][0] == outcome['momentum_along_bridle_axis_at_closing']
+    assert np.abs(np.diff(shares['time_s']) - SHARES_EVERY_S).max() < 0.0101
+    assert len(shares['time_s']) == len(shares['along_line']) == len(
+        shares['along_bridle_axis']) >= 4
+    topics = _read_all(_mcap(bag))
+    stamps, metrics = _metrics(topics)
+    assert tuple(topics[METRICS][0][1].name[-3:]) == REACH
+    before = stamps < outcome['closed_s'] - 1e-6
+    assert before.any() and all((metrics[k][before] == -1.0).all() for k in REACH)
+    assert all((metrics[k][~before] >= 0.0).all() for k in REACH)
+    for t, line, axis in zip(shares['time_s'], shares['along_line'],
+                             shares['along_bridle_axis'], strict=True):
+        k = int(np.argmin(np.abs(stamps - t)))
+        assert abs(stamps[k] - t) < 1e-6  # the stamp: t to the nanosecond
+        assert (metrics['momentum_along_line'][k],
+                metrics['momentum_along_bridle_axis'][k]) == (line, axis)
+    last = stamps >= stamps[-1] - ENVELOPE_S - 1e-6
+    assert outcome['axial_rate_deg_s'] == metrics['target_axial_rate_deg_s'][last].max()
+    # a component of the rate: |omega . r| / |r| <= |omega| at every instant (measured here:
+    # 1.68 of 15.5 deg/s, seed 0 at 10 s; zero would mean nothing was computed)
+    assert 0.0 < outcome['axial_rate_deg_s'] <= outcome['residual_rate_deg_s']
+    marker_t, markers = topics[MARKERS][-1]
+    tether = next(m for m in markers.markers
+                  if (m.ns, m.id) == (names.MARKER_NS_TETHER, names.MARKER_MAIN_TETHER))
+    odom = next(m for t, m in topics[names.resolved(names.TARGET_ODOM)] if t == marker_t)
+    p, q, w = odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist.angular
+    omega = Rotation.from_quat([q.x, q.y, q.z, q.w]).apply([w.x, w.y, w.z])
+    b = tether.points[1]
+    r = np.array([b.x - p.x, b.y - p.y, b.z - p.z])
+    k = int(np.argmin(np.abs(stamps - 1e-9 * marker_t)))
+    assert metrics['target_axial_rate_deg_s'][k] == pytest.approx(
+        np.degrees(abs(omega @ r) / np.linalg.norm(r)), rel=1e-9)
+
+
+def test_the_post_capture_series_read_the_logged_shares_and_axial_rate(towed_log):
+    """logs/post_capture.py: the shares and the axial rate as ~/metrics logged them, at its
+    instants from the closing on (not re-derived)."""
+    import numpy as np
+
+    from tethernet_ros.logs.post_capture import post_capture
+    from tethernet_ros.logs.reader import load
+    bag, outcome = towed_log
+    post = post_capture(load(bag))
+    stamps, metrics = _metrics(_read_all(_mcap(bag)))
+    closed = stamps >= outcome['closed_s'] - 1e-6
+    np.testing.assert_allclose(post.share_t, stamps[closed], rtol=0, atol=1e-9)
+    for got, key in ((post.share_along_line, 'momentum_along_line'),
+                     (post.share_along_bridle_axis, 'momentum_along_bridle_axis'),
+                     (post.axial_rate_deg_s, 'target_axial_rate_deg_s')):
+        np.testing.assert_array_equal(got, metrics[key][closed])

@@ -105,11 +105,13 @@ MARKER_NS_TETHER = 'main_tether'
 MARKER_TETHERS, MARKER_NODES, MARKER_BLOCKS, MARKER_TARGET_BOXES = 0, 1, 2, 10
 MARKER_CLOSING_LINE, MARKER_MAIN_TETHER, MARKER_CHASER = 0, 0, 1
 
-# `~/metrics`: name[k] labels position[k], in this order (0/1 flags, -1 for unknown times)
+# `~/metrics`: name[k] labels position[k], in this order (0/1 flags, -1 for unknown times;
+# the last three, capture/detumble.py's out_of_reach, from the line's closing on)
 METRIC_NAMES = ('launch_distance_m', 'long_side_m', 'short_side_m', 'area_m2',
                 'perimeter_area_m2', 'first_contact_s', 'wrapped', 'wing_strike', 'missed',
                 'target_spin_deg_s', 'peak_contact_force_n', 'closed', 'closing_tension_n',
-                'tether_tension_n', 'tether_paid_out_m', 'chaser_distance_m')
+                'tether_tension_n', 'tether_paid_out_m', 'chaser_distance_m',
+                'momentum_along_line', 'momentum_along_bridle_axis', 'target_axial_rate_deg_s')
 
 # `~/control/state`: name[k] labels position[k], in this order. `mode` is the index in
 # CONTROL_MODES of what commands the chaser and the winch: brake (the tether paid out against

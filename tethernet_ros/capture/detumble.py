@@ -31,7 +31,8 @@ import numpy as np
 from tethernet_ros.capture.command import Command
 from tethernet_ros.config import Config
 
-ENVELOPE_S = 10.0  # residual_rate_deg_s: the largest rate over this last span of the run
+ENVELOPE_S = 10.0  # residual_rate_deg_s, axial_rate_deg_s: the largest over this last span
+SHARES_EVERY_S = 1.0  # the outcome's series of the momentum shares (the bag: every instant)
 
 
 @dataclass(frozen=True)
@@ -89,18 +90,59 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
     return Command(force, torque, setpoint)
 
 
+def _bridle_axis(s: Sense) -> np.ndarray:
+    """The centre-to-bridle axis r / |r| (unit)."""
+    r = s.bridle_m - s.target_position_m
+    return r / max(float(np.linalg.norm(r)), 1e-12)
+
+
 def momentum_shares(s: Sense) -> dict[str, float]:
     """The shares of the target's angular momentum (|H . a| / |H|) along the pull's line u
     and along the centre-to-bridle axis r: the parts the tether alone cannot reach."""
     u, _ = line_and_swing(s)
-    r = s.bridle_m - s.target_position_m
-    r_hat = r / max(float(np.linalg.norm(r)), 1e-12)
     h = s.target_momentum
     norm = float(np.linalg.norm(h))
     if norm == 0.0:
         return {'along_line': 0.0, 'along_bridle_axis': 0.0}
     return {'along_line': abs(float(h @ u)) / norm,
-            'along_bridle_axis': abs(float(h @ r_hat)) / norm}
+            'along_bridle_axis': abs(float(h @ _bridle_axis(s))) / norm}
+
+
+def axial_rate_deg_s(s: Sense) -> float:
+    """The target's rate about the centre-to-bridle axis, |omega . r| / |r| (deg/s): the part
+    of its spin on which no tension of a single tether acts directly (its torque T r x u is
+    normal to r)."""
+    return float(np.degrees(abs(float(s.target_omega_rad_s @ _bridle_axis(s)))))
+
+
+def out_of_reach(s: Sense) -> dict[str, float]:
+    """What a single tether does not reach, by its `~/metrics` names: momentum_along_line
+    and momentum_along_bridle_axis (momentum_shares), target_axial_rate_deg_s."""
+    shares = momentum_shares(s)
+    return {'momentum_along_line': shares['along_line'],
+            'momentum_along_bridle_axis': shares['along_bridle_axis'],
+            'target_axial_rate_deg_s': axial_rate_deg_s(s)}
+
+
+def reach_outcome(time_s: np.ndarray, samples: list[dict[str, float]], every: int) -> dict:
+    """From out_of_reach at the record instants `time_s` since the line closed:
+    axial_rate_deg_s, the largest target_axial_rate_deg_s over the last ENVELOPE_S (as
+    residual_rate_deg_s); momentum_shares, every `every`-th instant's shares {time_s,
+    along_line, along_bridle_axis}; both None without samples (the line never closed)."""
+    if not samples:
+        return {'axial_rate_deg_s': None, 'momentum_shares': None}
+    axial = np.array([v['target_axial_rate_deg_s'] for v in samples])
+    picked = samples[::every]
+    return {'axial_rate_deg_s': last_span_max(time_s, axial),
+            'momentum_shares': {
+                'time_s': [float(t) for t in time_s[::every]],
+                'along_line': [v['momentum_along_line'] for v in picked],
+                'along_bridle_axis': [v['momentum_along_bridle_axis'] for v in picked]}}
+
+
+def last_span_max(time_s: np.ndarray, values: np.ndarray) -> float:
+    """The largest value over the last ENVELOPE_S of the instants (the last one is now)."""
+    return float(values[time_s >= time_s[-1] - ENVELOPE_S - 1e-9].max())
 
 
 def rate_envelope(time_s: np.ndarray, rate_deg_s: np.ndarray, done_deg_s: float) -> dict:
@@ -112,5 +154,5 @@ def rate_envelope(time_s: np.ndarray, rate_deg_s: np.ndarray, done_deg_s: float)
     now = float(time_s[-1])
     above = np.flatnonzero(rate_deg_s >= done_deg_s)
     since = float(time_s[above[-1]]) + ENVELOPE_S if above.size else float(time_s[0])
-    return {'residual_rate_deg_s': float(rate_deg_s[time_s >= now - ENVELOPE_S - 1e-9].max()),
+    return {'residual_rate_deg_s': last_span_max(time_s, rate_deg_s),
             'detumbled_s': since if since <= now + 1e-9 else None}

@@ -50,10 +50,13 @@ from tethernet_ros.capture.command import (
     vector,
 )
 from tethernet_ros.capture.detumble import (
+    SHARES_EVERY_S,
     Sense,
     detumble_command,
     momentum_shares,
+    out_of_reach,
     rate_envelope,
+    reach_outcome,
 )
 from tethernet_ros.capture.outcome import CAPTURED as R_CAPTURED
 from tethernet_ros.capture.outcome import MISSED as R_MISSED
@@ -134,6 +137,8 @@ class CaptureRun:
         self.momentum_shares_at_closing: dict[str, float] | None = None
         self._rate_t: list[float] = []      # record instants (s) and the target's rate there
         self._rate: list[float] = []        # (deg/s), for residual_rate_deg_s / detumbled_s
+        self._reach_t: list[float] = []     # record instants from the line's closing, and
+        self._reach: list[dict[str, float]] = []  # out_of_reach there (tether on)
         self.closest_approach_m = math.inf  # chaser and target centres, record instants
         self._evaluate()  # the record instant t = 0
 
@@ -224,6 +229,9 @@ class CaptureRun:
             self.released_s = s.time_s
         if s.rig.present:
             self._evaluate_phases()
+        if self.closed_s is not None and s.rig.tether is not None:
+            self._reach_t.append(s.time_s)
+            self._reach.append(out_of_reach(self._sense()))
 
     def _evaluate_phases(self) -> None:
         """Closing trigger, closed, tether winch and towing thrust at this instant."""
@@ -440,7 +448,10 @@ class CaptureRun:
         (0: 10 % of the initial rate) to now, None if it does not; with a chaser,
         closest_approach_m of the two centres and closest_approach_unsafe (below
         chaser.safe_distance_m), and at the line's closing the shares of the target's
-        angular momentum along the pull's line and the centre-to-bridle axis."""
+        angular momentum along the pull's line and the centre-to-bridle axis; from the
+        closing on (detumble.reach_outcome, None before): axial_rate_deg_s, the target's
+        largest rate about the centre-to-bridle axis over the last 10 s, and momentum_shares,
+        those two shares every SHARES_EVERY_S."""
         done = self.cfg.detumble.done_rate_deg_s or 0.1 * self.cfg.target.spin_rate_deg_s
         out = rate_envelope(np.array(self._rate_t), np.array(self._rate), done)
         if self.solver.rig.tether is not None:
@@ -451,7 +462,14 @@ class CaptureRun:
                        momentum_along_line_at_closing=shares.get('along_line'),
                        momentum_along_bridle_axis_at_closing=shares.get('along_bridle_axis'),
                        detumble_start_s=self.detumble_start_s)
+            every = max(1, int(round(SHARES_EVERY_S / (self.stride * self.solver.dt_s))))
+            out.update(reach_outcome(np.array(self._reach_t), self._reach, every))
         return out
+
+    def out_of_reach(self) -> dict[str, float]:
+        """detumble.out_of_reach at the last record instant from the line's closing on (empty
+        before it and without a tether)."""
+        return dict(self._reach[-1]) if self._reach else {}
 
     def phases(self) -> dict | None:
         """The outcome keys of the closing line and the tether (None without them)."""
@@ -467,9 +485,9 @@ class CaptureRun:
         s = self.solver
         return metric_values(self.model, self.target, s.x, s.tstate, s.events,
                              time_s=s.time_s, wrap_time_s=self.wrap_time_s,
-                             finished=self.finished, rig=s.rig.metrics(
+                             finished=self.finished, rig={**s.rig.metrics(
                                  s.x, s.tstate if self.target is not None else None,
-                                 closed=self.closed_s is not None))
+                                 closed=self.closed_s is not None), **self.out_of_reach()})
 
 
 

@@ -52,7 +52,7 @@ class RunResult:
     events_history: np.ndarray | None = None  # (T, N_EVENTS) contact events, target on
     outcome: dict | None = None          # capture outcome, target on
     rig_history: list[dict] | None = None  # closing line and tether metrics, when present
-    #                                        (and the line's rest length)
+    #                                        (the line's rest length, CaptureRun.out_of_reach)
     chaser_states: np.ndarray | None = None  # (T, 13), tether on
     control_history: list[dict] | None = None  # CaptureRun.control_state(), tether on
 
@@ -116,6 +116,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
                                           closed=run.closed_s is not None))
             if solver.rig.line is not None:  # for the closing line's state topic
                 rig[-1]['closing_rest_length_m'] = solver.rig.line_rest_m
+            rig[-1].update(run.out_of_reach())  # for ~/metrics (from the line's closing)
         if chaser is not None:
             chaser[k] = solver.rig.chaser
             control.append(run.control_state())

@@ -14,14 +14,15 @@ def value_stats(values: list[float]) -> dict[str, float] | None:
 
 
 def _outcome_stats(outcomes: list[dict]) -> dict:
-    """Counts of each result, fractions of the flags, statistics of the numbers."""
+    """Counts of each result, fractions of the flags, statistics of the numbers (not of
+    the series: lists, and dicts such as momentum_shares, None in a run without them)."""
     out: dict = {'results': {}}
     for o in outcomes:
         out['results'][o['result']] = out['results'].get(o['result'], 0) + 1
     for key, value in outcomes[0].items():
         if isinstance(value, bool):
             out[key + '_fraction'] = sum(o[key] for o in outcomes) / len(outcomes)
-        elif key != 'result' and not isinstance(value, list):
+        elif key != 'result' and not any(isinstance(o[key], (list, dict)) for o in outcomes):
             out[key] = value_stats([o[key] for o in outcomes])
     return out
 

@@ -161,7 +161,9 @@ def _print_table(summary: dict) -> None:
               f"{outcome['peak_contact_force_n']:.0f} N")
         if 'closest_approach_m' in outcome:
             print(f"{'towed phase':24s} largest rate over the last 10 s "
-                  f"{outcome['residual_rate_deg_s']:.2f} deg/s, "
+                  f"{outcome['residual_rate_deg_s']:.2f} deg/s"
+                  + (f" ({outcome['axial_rate_deg_s']:.2f} about the centre-to-bridle axis)"
+                     if outcome['axial_rate_deg_s'] is not None else '') + ', '
                   + (f"detumbled at {outcome['detumbled_s']:.1f} s"
                      if outcome['detumbled_s'] is not None else 'not detumbled')
                   + f", closest approach "
