@@ -203,6 +203,15 @@ def test_the_recording_holds_the_post_capture_entities_with_the_bags_values(miss
     modes = {v for (v,) in rec['/post/mode/control']['Scalars:scalars']}
     assert modes == {c['mode'] for c in control.values()} == {BRAKE, TOWING, DETUMBLE}
     # (no GNC node commanded here: never external)
+    # what a single tether does not reach, as ~/metrics logged it (from the line's closing;
+    # three instants after it): the rate about the centre-to-bridle axis and the two shares
+    for t in _three(sorted(metrics), outcome):
+        for path, key in (('/post/rate/axial_rate_deg_s', 'target_axial_rate_deg_s'),
+                          ('/post/momentum/along_line', 'momentum_along_line'),
+                          ('/post/momentum/along_bridle_axis', 'momentum_along_bridle_axis')):
+            assert _at(rec[path], t) == metrics[t][key] >= 0.0, (path, t)
+    assert min(rec['/post/rate/axial_rate_deg_s']['sim_time']) == pytest.approx(
+        outcome['closed_s'], abs=1e-9)
     # the momentum's arrow: from the target's centre, along H = R I w
     arrows = rec['/target/momentum']
     assert np.allclose(np.linalg.norm(np.concatenate(arrows['Arrows3D:vectors']), axis=1),
@@ -244,6 +253,12 @@ def test_the_post_capture_figure_draws_the_bags_series(mission, logged, drawn, t
         [m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z]))
         for _, m in target], rtol=1e-12)
     assert np.all(series(rate)[1][1] >= y)  # the envelope bounds the rate
+    # the rate about the centre-to-bridle axis: ~/metrics' from the line's closing on
+    axial = sorted((t, dict(zip(m.name, m.position))['target_axial_rate_deg_s'])
+                   for t, m in logged[METRICS] if t >= report['outcome']['closed_s'] - 1e-9)
+    x, y = series(rate)[2]
+    np.testing.assert_array_equal(x, [t for t, _ in axial])
+    np.testing.assert_array_equal(y, [v for _, v in axial])
     x, y = series(tension)[0]
     tether = [(t, m) for t, m in logged[TETHER] if t >= wrap]
     np.testing.assert_array_equal(x, [t for t, _ in tether])

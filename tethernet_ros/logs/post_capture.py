@@ -3,15 +3,15 @@
 As logged: the main tether's tension and paid-out length (`~/tether/state`); the control in
 force (`~/control/state`): the controller's mode, the winch setpoint as asked and as applied
 with the tension limit, the chaser force as asked and as applied (saturated) with its limit,
-whoever commanded them (the built-in law or a GNC node).
+whoever commanded them (the built-in law or a GNC node); from the line's closing on, the
+shares of the target's angular momentum along the pull's line and the centre-to-bridle axis
+and its rate about that axis (`~/metrics`: capture/detumble.py's out_of_reach).
 
 Derived views of the logged state (not logged as such): the target's rate (|body rate| of
 `~/target/odom`) and its envelope (the largest rate over the last ENVELOPE_S, as the run's
 residual_rate_deg_s, here on the logged instants), the two centres' separation (the two
-odometries), and the target's angular momentum H = R I w (I from the logged configuration's
-target) with its shares along the pull's line and the centre-to-bridle axis (the main tether
-marker's ends; capture/detumble.py's momentum_shares). The safe distance is the logged
-configuration's.
+odometries), and the direction of the target's angular momentum H = R I w (I from the logged
+configuration's target). The safe distance is the logged configuration's.
 """
 from __future__ import annotations
 
@@ -19,12 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tethernet_ros.capture.detumble import ENVELOPE_S, Sense, momentum_shares
+from tethernet_ros.capture.detumble import ENVELOPE_S
 from tethernet_ros.capture.outcome import rotations
 from tethernet_ros.logs.reader import LogData
 from tethernet_ros.physics.target import T_IX, T_IY, T_IZ, build_target
-
-SAME_INSTANT_S = 1e-6  # messages of one tick carry one stamp (simulated time)
 
 
 def _empty(*shape):
@@ -44,10 +42,11 @@ class PostCapture:
     tether_t: np.ndarray = _empty()
     tension_n: np.ndarray = _empty()
     paid_out_m: np.ndarray = _empty()
-    # at the instants with markers and both odometries
+    # ~/metrics from the line's closing on (out_of_reach)
     share_t: np.ndarray = _empty()
     share_along_line: np.ndarray = _empty()
     share_along_bridle_axis: np.ndarray = _empty()
+    axial_rate_deg_s: np.ndarray = _empty()  # about the centre-to-bridle axis
     # ~/control/state as logged; forces as their norms (launcher frame)
     control_t: np.ndarray = _empty()
     mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # CONTROL_MODES index
@@ -91,6 +90,13 @@ def post_capture(data: LogData) -> PostCapture:
         out.force_cmd_n, out.force_n = (
             np.linalg.norm([c[f'{prefix}_{a}_n'] for a in 'xyz'], axis=0)
             for prefix in ('force_cmd', 'force'))
+    if (along := data.metrics.get('momentum_along_line')) is not None:
+        closed = along >= 0.0  # -1 before the line's closing (interface.METRIC_NAMES)
+        out.share_t = data.metric_t[closed]
+        out.share_along_line, out.share_along_bridle_axis, out.axial_rate_deg_s = (
+            data.metrics[k][closed] for k in ('momentum_along_line',
+                                              'momentum_along_bridle_axis',
+                                              'target_axial_rate_deg_s'))
     if not len(data.target_t) or not len(data.chaser_t):
         return out
     both = np.intersect1d(data.target_t, data.chaser_t)
@@ -106,22 +112,4 @@ def post_capture(data: LogData) -> PostCapture:
     momentum = np.einsum('kij,kj->ki', t_rot, inertia * ttwist[:, 3:6])
     norm = np.linalg.norm(momentum, axis=1, keepdims=True)
     out.momentum_dir = momentum / np.where(norm > 0, norm, 1.0)
-    _shares(out, data, tpose, momentum)
     return out
-
-
-def _shares(out: PostCapture, data: LogData, tpose: np.ndarray, momentum: np.ndarray) -> None:
-    """The momentum shares at the instants where the markers (the main tether's ends) were
-    logged with both odometries."""
-    rows, zero = [], np.zeros(3)
-    for k, t in enumerate(data.marker_t):
-        j = int(np.searchsorted(out.t, t - SAME_INSTANT_S))
-        ends = data.tethers[k]
-        if ends is None or j >= len(out.t) or abs(out.t[j] - t) > SAME_INSTANT_S:
-            continue
-        # momentum_shares reads the target's centre and H and the tether's ends only
-        shares = momentum_shares(Sense(tpose[j, :3], zero, zero, momentum[j], zero, zero,
-                                       zero, ends[0], zero, ends[1], 1.0, 1.0, 1.0))
-        rows.append((t, shares['along_line'], shares['along_bridle_axis']))
-    if rows:
-        out.share_t, out.share_along_line, out.share_along_bridle_axis = np.array(rows).T

@@ -41,6 +41,8 @@ DEPLOYMENT_TAB, POST_CAPTURE_TAB = 'deployment', 'post-capture'
 POST_SERIES = {
     'post/rate/rate_deg_s': ('t', 'rate_deg_s', 'target rate'),
     'post/rate/envelope_deg_s': ('t', 'envelope_deg_s', 'largest over the last 10 s'),
+    'post/rate/axial_rate_deg_s': ('share_t', 'axial_rate_deg_s',
+                                   'about the centre-to-bridle axis'),
     'post/tension/tension_n': ('tether_t', 'tension_n', 'main tether tension'),
     'post/tension/setpoint_cmd_n': ('control_t', 'setpoint_cmd_n', 'winch setpoint asked'),
     'post/tension/setpoint_n': ('control_t', 'setpoint_n', 'winch setpoint applied'),
