@@ -192,6 +192,11 @@ def test_sweep_over_closing_delay_and_winch_speed(tmp_path, drawn):
         assert lo <= r['capture_probability'] <= hi
     starts = {r['closing.delay_s']: r['closing_start_s'] for r in rows}
     assert starts[0.5] - starts[0.0] == pytest.approx(0.5, abs=0.02)
+    # the towed phase's means, the axial rate beside the residual rate (None here: in 2.5 s
+    # the line does not close, at 5.4 s at the earliest)
+    keys = list(rows[0])
+    assert keys[keys.index('residual_rate_deg_s') + 1] == 'axial_rate_deg_s'
+    assert all(r['axial_rate_deg_s'] is None and r['closed_s'] is None for r in rows)
     # one curve per winch speed, capture probability against the delay with its Wilson
     # interval as error bars, on [0, 1]
     (ax,) = visible_axes(drawn['capture_probability.png'])

@@ -221,18 +221,55 @@ def test_a_tension_swing_past_the_winch_range_is_refused():
         load_config(MISSION, ['detumble.tension_swing_n=20'])
 
 
+def _row(i, residual, detumbled, closest, axial):
+    """A campaign's result row, its outcome the towed phase's keys only."""
+    return {'index': i, 'overrides': {}, 'blocks': {}, 'stowed_seed': i,
+            'indices': dict.fromkeys(('max_long_side_m', 'max_short_side_m',
+                                      'max_area_m2', 'deployment_distance_m'), 1.0),
+            'outcome': {'result': 'secured', 'residual_rate_deg_s': residual,
+                        'axial_rate_deg_s': axial, 'detumbled_s': detumbled,
+                        'closest_approach_m': closest, 'closest_approach_unsafe': closest < 20.0,
+                        'momentum_shares': {'time_s': [5.0], 'along_line': [0.1],
+                                            'along_bridle_axis': [0.2]}}}
+
+
 def test_campaigns_summarise_the_towed_phase():
     from tethernet_ros.rehearsal.campaign import summarise
-
-    def row(i, residual, detumbled, closest):
-        return {'index': i, 'overrides': {}, 'blocks': {}, 'stowed_seed': i,
-                'indices': dict.fromkeys(('max_long_side_m', 'max_short_side_m',
-                                          'max_area_m2', 'deployment_distance_m'), 1.0),
-                'outcome': {'result': 'secured', 'residual_rate_deg_s': residual,
-                            'detumbled_s': detumbled, 'closest_approach_m': closest,
-                            'closest_approach_unsafe': closest < 20.0}}
-    report = summarise([row(0, 1.0, 120.0, 40.0), row(1, 3.0, None, 15.0)])
+    report = summarise([_row(0, 1.0, 120.0, 40.0, 0.25), _row(1, 3.0, None, 15.0, 0.75)])
     d = report['detumble']
     assert d['residual_rate_deg_s']['mean'] == 2.0 and d['residual_rate_deg_s']['max'] == 3.0
+    assert d['axial_rate_deg_s']['mean'] == 0.5 and d['axial_rate_deg_s']['max'] == 0.75
     assert d['detumbled_s']['count'] == 1 and d['detumbled_runs'] == 1
     assert d['closest_approach_m']['min'] == 15.0 and d['unsafe_approach_runs'] == 1
+
+
+def test_the_report_shows_the_axial_rate_next_to_the_residual_rate(tmp_path):
+    """A campaign directory (campaign.json from summarise, results.jsonl) and a sweep's rows
+    (the keys run_sweep writes; test_campaign.py runs a real sweep): in report.md the towed
+    phase's table has an axial_rate_deg_s row right after residual_rate_deg_s, the sweep's
+    table a column right after it, with the values given."""
+    import json
+
+    from tethernet_ros.rehearsal.campaign import summarise
+    from tethernet_ros.rehearsal.report import write_report
+    from tethernet_ros.rehearsal.sweep import COLUMNS
+    rows = [_row(0, 1.0, 120.0, 40.0, 0.25), _row(1, 3.0, None, 15.0, 0.75)]
+    (tmp_path / 'campaign.json').write_text(json.dumps(summarise(rows)))
+    (tmp_path / 'results.jsonl').write_text(''.join(json.dumps(r) + '\n' for r in rows))
+    sweep = [{'detumble.mean_tension_n': n, **dict.fromkeys(COLUMNS, 1.0),
+              **{f'{k}_sd': 0.0 for k in COLUMNS}, 'peak_pressure_mpa': 1.0,
+              'recoil_impulse_total_ns': 1.0 + k, 'propellant_mass_g': 1.0,
+              'residual_rate_deg_s': 1.5, 'axial_rate_deg_s': axial}
+             for k, (n, axial) in enumerate(((12.0, 0.125), (16.0, 0.375)))]
+    (tmp_path / 'sweep.json').write_text(json.dumps(sweep))
+    write_report(tmp_path)
+    lines = (tmp_path / 'report.md').read_text().splitlines()
+    k = next(i for i, line in enumerate(lines) if line.startswith('| residual_rate_deg_s |'))
+    assert lines[k + 1].startswith('| axial_rate_deg_s | 0.500 | ')
+    assert lines[k + 1].split(' | ')[3:5] == ['0.250', '0.750']  # min, max
+    header = next(line for line in lines if line.startswith('| detumble.mean_tension_n |'))
+    cells = [c.strip() for c in header.strip('|').split('|')]
+    assert cells[cells.index('residual_rate_deg_s') + 1] == 'axial_rate_deg_s'
+    body = [[c.strip() for c in line.strip('|').split('|')]
+            for line in lines[lines.index(header) + 2:][:2]]
+    assert [r[cells.index('axial_rate_deg_s')] for r in body] == ['0.125', '0.375']

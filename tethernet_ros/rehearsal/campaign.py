@@ -50,7 +50,7 @@ from tethernet_ros.physics.model import N_BLOCKS
 POINTING = 'pointing_deg'  # launcher pointing error: yaw and pitch, each drawn alike
 POINTING_LIMIT_DEG = 45.0  # |yaw|, |pitch| at most this (a normal draw is clipped to it)
 # the outcome keys of the towed phase a campaign summarises (statistics over the runs)
-DETUMBLE_KEYS = ('residual_rate_deg_s', 'detumbled_s', 'closest_approach_m')
+DETUMBLE_KEYS = ('residual_rate_deg_s', 'axial_rate_deg_s', 'detumbled_s', 'closest_approach_m')
 PER_BLOCK_KEYS = ('launch.block_mass_kg', 'launch.speed_mps')
 SECTION = 'tethernet_campaign'
 SECTION_KEYS = ('runs', 'seed', 'dispersions')

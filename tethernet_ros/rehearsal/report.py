@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from tethernet_ros.errors import InputError
-from tethernet_ros.rehearsal.campaign import completed
+from tethernet_ros.rehearsal.campaign import DETUMBLE_KEYS, completed
 from tethernet_ros.rehearsal.sweep import COLUMNS, markdown_table
 
 CAMPAIGN_KEYS = ('runs', 'capture_probability', 'capture_probability_95ci', 'outcomes',
@@ -78,8 +78,7 @@ def write_report(directory: Path) -> list[Path]:
                 parts.append(f"| {key} | {s['mean']:.3f} | {s['sd']:.3f} | {s['min']:.3f} | "
                              f"{s['max']:.3f} |")
         detumble = report.get('detumble') or {}
-        stats = {k: detumble.get(k) for k in ('residual_rate_deg_s', 'detumbled_s',
-                                                'closest_approach_m')}
+        stats = {k: detumble.get(k) for k in DETUMBLE_KEYS}
         if any(stats.values()):
             parts += ['', '| towed phase | mean | sd | min | max | runs |',
                       '|---|---|---|---|---|---|']

@@ -92,7 +92,8 @@ def run_sweep(cfg: Config, axes: list[tuple[str, list]], *, ensemble: int, seed:
             row['capture_probability'] = secured / ensemble
             row['capture_probability_95ci'] = list(wilson(secured, ensemble))
             row['outcomes'] = stats['outcome']['results']
-            for key in ('closing_start_s', 'closed_s', 'residual_rate_deg_s', 'detumbled_s',
+            for key in ('closing_start_s', 'closed_s', 'residual_rate_deg_s',
+                        'axial_rate_deg_s', 'detumbled_s',
                         'closest_approach_m'):  # means over the runs that have it
                 row[key] = (stats['outcome'].get(key) or {}).get('mean')
             if 'closest_approach_unsafe_fraction' in stats['outcome']:
