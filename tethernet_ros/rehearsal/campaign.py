@@ -51,7 +51,8 @@ POINTING = 'pointing_deg'  # launcher pointing error: yaw and pitch, each drawn 
 POINTING_LIMIT_DEG = 45.0  # |yaw|, |pitch| at most this (a normal draw is clipped to it)
 # the outcome keys of the towed phase a campaign summarises (distributions over the runs;
 # a key no run's outcome has, such as net_asleep_share before a towing model, gives None)
-DETUMBLE_KEYS = ('residual_rate_deg_s', 'detumbled_s', 'closest_approach_m', 'net_asleep_share')
+DETUMBLE_KEYS = ('residual_rate_deg_s', 'axial_rate_deg_s', 'detumbled_s', 'closest_approach_m',
+                 'net_asleep_share')
 PER_BLOCK_KEYS = ('launch.block_mass_kg', 'launch.speed_mps')
 SECTION = 'tethernet_campaign'
 SECTION_KEYS = ('runs', 'seed', 'dispersions')
