@@ -115,6 +115,12 @@ tethernet_capture:
       delay_s: 2.0
       ramp_s: 2.0
       force_n: 10.0
+      net_model: full
+      sleep_speed_mps: 0.05
+      sleep_hold_s: 0.5
+      wake_tension_fraction: 0.25
+      wake_tension_n: 2.0
+      wake_angle_deg: 45.0
     detumble:
       enabled: true
       done_rate_deg_s: 0.0

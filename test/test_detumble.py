@@ -154,15 +154,16 @@ def test_the_outcome_keeps_the_last_10_s_axial_rate_and_every_nth_share():
     t = np.arange(5.0, 30.01, 0.5)
     axial = np.where(t < 15.0, 20.0, 1.0)
     axial[np.isin(t, (19.5, 21.0))] = 3.0
-    samples = [{'momentum_along_line': 0.01 * k, 'momentum_along_bridle_axis': 0.5 - 0.01 * k,
-                'target_axial_rate_deg_s': a} for k, a in enumerate(axial)]
+    k = np.arange(len(t))
+    samples = {'momentum_along_line': 0.01 * k, 'momentum_along_bridle_axis': 0.5 - 0.01 * k,
+               'target_axial_rate_deg_s': axial}
     out = reach_outcome(t, samples, 4)
     assert out['axial_rate_deg_s'] == 3.0
     shares = out['momentum_shares']
     assert shares['time_s'] == t[::4].tolist() and shares['time_s'][:3] == [5.0, 7.0, 9.0]
     assert shares['along_line'] == [0.01 * k for k in range(0, len(t), 4)]
     assert shares['along_bridle_axis'] == [0.5 - 0.01 * k for k in range(0, len(t), 4)]
-    assert reach_outcome(np.zeros(0), [], 4) == {'axial_rate_deg_s': None,
+    assert reach_outcome(np.zeros(0), {}, 4) == {'axial_rate_deg_s': None,
                                                  'momentum_shares': None}
 
 
@@ -266,7 +267,7 @@ def test_the_report_shows_the_axial_rate_next_to_the_residual_rate(tmp_path):
     lines = (tmp_path / 'report.md').read_text().splitlines()
     k = next(i for i, line in enumerate(lines) if line.startswith('| residual_rate_deg_s |'))
     assert lines[k + 1].startswith('| axial_rate_deg_s | 0.500 | ')
-    assert lines[k + 1].split(' | ')[3:5] == ['0.250', '0.750']  # min, max
+    assert lines[k + 1].split(' | ')[4:6] == ['0.250', '0.750']  # min, max (after 10th, 90th)
     header = next(line for line in lines if line.startswith('| detumble.mean_tension_n |'))
     cells = [c.strip() for c in header.strip('|').split('|')]
     assert cells[cells.index('residual_rate_deg_s') + 1] == 'axial_rate_deg_s'

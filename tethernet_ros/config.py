@@ -223,6 +223,23 @@ class TowingConfig:
     delay_s: float = spec(2.0, 0.0, 600.0, 'thrust starts this long after the line closed')
     ramp_s: float = spec(2.0, 0.0, 600.0, 'linear ramp of the thrust to force_n')
     force_n: float = spec(10.0, 0.0, 1e4, 'chaser thrust away from the target; 0 = no towing')
+    net_model: str = spec('full', doc='the net once the line has closed: full (every node '
+                          'integrated, the reference) or rigid (the settled net rides the '
+                          'target as one rigid body until the load on it changes; '
+                          'docs/model.md section 13)', choices=('full', 'rigid'))
+    sleep_speed_mps: float = spec(0.05, 0.0, 10.0, 'rigid: the net falls asleep when its '
+                                  'nodes\' median speed relative to the target\'s rigid '
+                                  'motion stays below this')
+    sleep_hold_s: float = spec(0.5, 0.0, 600.0, 'rigid: ... for this long (record instants)')
+    wake_tension_fraction: float = spec(0.25, 0.0, 100.0, 'rigid: wake when the tether\'s '
+                                        'tension exceeds the largest of the hold by this '
+                                        'fraction plus wake_tension_n')
+    wake_tension_n: float = spec(2.0, 0.0, 1e5, 'rigid: the absolute part of that tolerance; '
+                                 'also the tension below which the pull\'s direction is not '
+                                 'judged')
+    wake_angle_deg: float = spec(45.0, 0.0, 180.0, 'rigid: wake when the pull\'s direction in '
+                                 'the target\'s frame turns this far from its direction at '
+                                 'sleep')
 
 
 @dataclass(frozen=True)

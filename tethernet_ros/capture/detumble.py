@@ -24,6 +24,7 @@ its power on the body's rotation is T u . (omega x r): the tether reaches no rot
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,13 +56,25 @@ class Sense:
     chaser_inertia_kg_m2: float
 
 
+def _norm(v: np.ndarray) -> float:
+    """|v| of a 3-vector, as np.linalg.norm computes it (sqrt of the dot), without its
+    overhead (the law runs at every record instant)."""
+    return math.sqrt(v.dot(v))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The cross product a x b of 3-vectors, np.cross's arithmetic, without its overhead."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def line_and_swing(s: Sense) -> tuple[np.ndarray, float]:
     """The pull's line u (unit, bridle to spool) and the swing s = u . (omega x r), the
     bridle's speed toward the chaser from the body's rotation (m/s)."""
     span = s.spool_m - s.bridle_m
-    u = span / max(float(np.linalg.norm(span)), 1e-12)
+    u = span / max(float(_norm(span)), 1e-12)
     r = s.bridle_m - s.target_position_m
-    return u, float(u @ np.cross(s.target_omega_rad_s, r))
+    return u, float(u @ _cross(s.target_omega_rad_s, r))
 
 
 def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
@@ -71,13 +84,13 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
     setpoint = d.mean_tension_n - d.tension_swing_n * min(1.0, max(-1.0, swing / d.swing_speed_mps))
     rel = s.chaser_position_m - s.target_position_m
     rel_v = s.chaser_velocity_mps - s.target_velocity_mps
-    e_sep = rel / max(float(np.linalg.norm(rel)), 1e-12)
+    e_sep = rel / max(float(_norm(rel)), 1e-12)
     # where the chaser is wanted: at separation_ref_m, on the current line turned into the
     # plane through the target's centre normal to its angular momentum H
     h = s.target_momentum
-    h_hat = h / max(float(np.linalg.norm(h)), 1e-300)
+    h_hat = h / max(float(_norm(h)), 1e-300)
     e_ref = e_sep - float(e_sep @ h_hat) * h_hat
-    e_ref = e_ref / n if (n := float(np.linalg.norm(e_ref))) > 1e-9 else e_sep
+    e_ref = e_ref / n if (n := float(_norm(e_ref))) > 1e-9 else e_sep
     wanted = separation_ref_m * e_ref
     m_c = s.chaser_mass_kg
     force = ((1.0 + m_c / s.target_mass_kg) * d.mean_tension_n * e_sep
@@ -85,7 +98,7 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
     if (push := float(force @ e_sep)) < 0.0:  # never thrust toward the target
         force = force - push * e_sep
     inertia = s.chaser_inertia_kg_m2
-    torque = inertia * (d.attitude_gain_per_s2 * np.cross(s.spool_axis, -u)
+    torque = inertia * (d.attitude_gain_per_s2 * _cross(s.spool_axis, -u)
                         - d.attitude_damping_per_s * s.chaser_omega_rad_s)
     return Command(force, torque, setpoint)
 
@@ -93,7 +106,7 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
 def _bridle_axis(s: Sense) -> np.ndarray:
     """The centre-to-bridle axis r / |r| (unit)."""
     r = s.bridle_m - s.target_position_m
-    return r / max(float(np.linalg.norm(r)), 1e-12)
+    return r / max(float(_norm(r)), 1e-12)
 
 
 def momentum_shares(s: Sense) -> dict[str, float]:
@@ -101,7 +114,7 @@ def momentum_shares(s: Sense) -> dict[str, float]:
     and along the centre-to-bridle axis r: the parts the tether alone cannot reach."""
     u, _ = line_and_swing(s)
     h = s.target_momentum
-    norm = float(np.linalg.norm(h))
+    norm = float(_norm(h))
     if norm == 0.0:
         return {'along_line': 0.0, 'along_bridle_axis': 0.0}
     return {'along_line': abs(float(h @ u)) / norm,
@@ -115,6 +128,10 @@ def axial_rate_deg_s(s: Sense) -> float:
     return float(np.degrees(abs(float(s.target_omega_rad_s @ _bridle_axis(s)))))
 
 
+# out_of_reach's names (and ~/metrics')
+REACH_KEYS = ('momentum_along_line', 'momentum_along_bridle_axis', 'target_axial_rate_deg_s')
+
+
 def out_of_reach(s: Sense) -> dict[str, float]:
     """What a single tether does not reach, by its `~/metrics` names: momentum_along_line
     and momentum_along_bridle_axis (momentum_shares), target_axial_rate_deg_s."""
@@ -124,20 +141,20 @@ def out_of_reach(s: Sense) -> dict[str, float]:
             'target_axial_rate_deg_s': axial_rate_deg_s(s)}
 
 
-def reach_outcome(time_s: np.ndarray, samples: list[dict[str, float]], every: int) -> dict:
-    """From out_of_reach at the record instants `time_s` since the line closed:
-    axial_rate_deg_s, the largest target_axial_rate_deg_s over the last ENVELOPE_S (as
-    residual_rate_deg_s); momentum_shares, every `every`-th instant's shares {time_s,
-    along_line, along_bridle_axis}; both None without samples (the line never closed)."""
-    if not samples:
+def reach_outcome(time_s: np.ndarray, samples: dict[str, np.ndarray], every: int) -> dict:
+    """From out_of_reach at the record instants `time_s` since the line closed (`samples`:
+    an array per REACH_KEYS name): axial_rate_deg_s, the largest target_axial_rate_deg_s over
+    the last ENVELOPE_S (as residual_rate_deg_s); momentum_shares, every `every`-th instant's
+    shares {time_s, along_line, along_bridle_axis}; both None without samples (the line
+    never closed)."""
+    if not len(time_s):
         return {'axial_rate_deg_s': None, 'momentum_shares': None}
-    axial = np.array([v['target_axial_rate_deg_s'] for v in samples])
-    picked = samples[::every]
-    return {'axial_rate_deg_s': last_span_max(time_s, axial),
+    return {'axial_rate_deg_s': last_span_max(time_s, samples['target_axial_rate_deg_s']),
             'momentum_shares': {
                 'time_s': [float(t) for t in time_s[::every]],
-                'along_line': [v['momentum_along_line'] for v in picked],
-                'along_bridle_axis': [v['momentum_along_bridle_axis'] for v in picked]}}
+                'along_line': [float(v) for v in samples['momentum_along_line'][::every]],
+                'along_bridle_axis': [float(v) for v in
+                                      samples['momentum_along_bridle_axis'][::every]]}}
 
 
 def last_span_max(time_s: np.ndarray, values: np.ndarray) -> float:

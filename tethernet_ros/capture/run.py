@@ -37,6 +37,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
@@ -50,6 +51,7 @@ from tethernet_ros.capture.command import (
     vector,
 )
 from tethernet_ros.capture.detumble import (
+    REACH_KEYS,
     SHARES_EVERY_S,
     Sense,
     detumble_command,
@@ -82,8 +84,7 @@ from tethernet_ros.physics.target import (
     E_FIRST_CONTACT,
     T_IX,
     T_MASS,
-    angular_velocity,
-    inverse_inertia_world,
+    body_omega,
     rotation,
     spin_rate_deg_s,
     target_state,
@@ -135,11 +136,14 @@ class CaptureRun:
         self.detumble_start_s: float | None = None
         self._separation_ref_m = 0.0
         self.momentum_shares_at_closing: dict[str, float] | None = None
-        self._rate_t: list[float] = []      # record instants (s) and the target's rate there
-        self._rate: list[float] = []        # (deg/s), for residual_rate_deg_s / detumbled_s
-        self._reach_t: list[float] = []     # record instants from the line's closing, and
-        self._reach: list[dict[str, float]] = []  # out_of_reach there (tether on)
+        # per record instant, compact (an hour's tow: 360 000 instants, some 17 MB): the
+        # target's rate (deg/s) for residual_rate_deg_s / detumbled_s; from the line's
+        # closing (tether on) detumble.out_of_reach's values by REACH_KEYS
+        self._rate_t, self._rate = array('d'), array('d')
+        self._reach_t = array('d')
+        self._reach = {k: array('d') for k in REACH_KEYS}
         self.closest_approach_m = math.inf  # chaser and target centres, record instants
+        self._sensed: tuple[int, Sense] | None = None  # (solver steps, the Sense then)
         self._evaluate()  # the record instant t = 0
 
     @property
@@ -231,7 +235,8 @@ class CaptureRun:
             self._evaluate_phases()
         if self.closed_s is not None and s.rig.tether is not None:
             self._reach_t.append(s.time_s)
-            self._reach.append(out_of_reach(self._sense()))
+            for k, v in out_of_reach(self._sense()).items():
+                self._reach[k].append(v)
 
     def _evaluate_phases(self) -> None:
         """Closing trigger, closed, tether winch and towing thrust at this instant."""
@@ -252,6 +257,8 @@ class CaptureRun:
                 self.momentum_shares_at_closing = momentum_shares(self._sense())
         if rig.tether is not None:
             self._apply_control()
+            if self.closed_s is not None:
+                s.observe_sleep()
 
     def _builtin_command(self) -> tuple[Command, str]:
         """The built-in behaviour now, and its mode (interface.CONTROL_MODES): the detumble
@@ -306,18 +313,23 @@ class CaptureRun:
                 'max_force_n': self._limits['max_force_n']}
 
     def _sense(self) -> Sense:
-        """The state the detumble law reads (target, chaser, the tether's ends)."""
+        """The state the detumble law reads (target, chaser, the tether's ends); read once
+        per step count (a record instant's control and samples share it)."""
         s, rig = self.solver, self.solver.rig
+        if self._sensed is not None and self._sensed[0] == s.steps:
+            return self._sensed[1]
         target, chaser = self.target_state(), self.chaser_state()
         spool, bridle = rig.tether_ends(s.x)
         axis = rotation(np.ascontiguousarray(rig.chaser[6:10])) @ rig.attach_body
-        return Sense(target['position_m'], target['velocity_mps'],
-                     target['angular_velocity_rad_s'], s.tstate[10:13].copy(),
-                     chaser['position_m'], chaser['velocity_mps'],
-                     chaser['angular_velocity_rad_s'], spool,
-                     axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
-                     float(self.target.params[T_MASS]), float(rig.chaser_params[T_MASS]),
-                     float(rig.chaser_params[T_IX]))
+        sense = Sense(target['position_m'], target['velocity_mps'],
+                      target['angular_velocity_rad_s'], s.tstate[10:13].copy(),
+                      chaser['position_m'], chaser['velocity_mps'],
+                      chaser['angular_velocity_rad_s'], spool,
+                      axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
+                      float(self.target.params[T_MASS]), float(rig.chaser_params[T_MASS]),
+                      float(rig.chaser_params[T_IX]))
+        self._sensed = (s.steps, sense)
+        return sense
 
     @property
     def control_limits(self) -> dict[str, float]:
@@ -453,7 +465,7 @@ class CaptureRun:
         largest rate about the centre-to-bridle axis over the last 10 s, and momentum_shares,
         those two shares every SHARES_EVERY_S."""
         done = self.cfg.detumble.done_rate_deg_s or 0.1 * self.cfg.target.spin_rate_deg_s
-        out = rate_envelope(np.array(self._rate_t), np.array(self._rate), done)
+        out = rate_envelope(np.asarray(self._rate_t), np.asarray(self._rate), done)
         if self.solver.rig.tether is not None:
             shares = self.momentum_shares_at_closing or {}
             out.update(closest_approach_m=self.closest_approach_m,
@@ -461,15 +473,30 @@ class CaptureRun:
                                                     < self.cfg.chaser.safe_distance_m),
                        momentum_along_line_at_closing=shares.get('along_line'),
                        momentum_along_bridle_axis_at_closing=shares.get('along_bridle_axis'),
-                       detumble_start_s=self.detumble_start_s)
+                       detumble_start_s=self.detumble_start_s, **self.sleep_outcome())
             every = max(1, int(round(SHARES_EVERY_S / (self.stride * self.solver.dt_s))))
-            out.update(reach_outcome(np.array(self._reach_t), self._reach, every))
+            out.update(reach_outcome(np.asarray(self._reach_t),
+                                     {k: np.asarray(v) for k, v in self._reach.items()}, every))
         return out
 
     def out_of_reach(self) -> dict[str, float]:
         """detumble.out_of_reach at the last record instant from the line's closing on (empty
         before it and without a tether)."""
-        return dict(self._reach[-1]) if self._reach else {}
+        return {k: v[-1] for k, v in self._reach.items()} if self._reach_t else {}
+
+    def sleep_outcome(self) -> dict:
+        """net_asleep_share: the share of the run's simulated time the net rode the target
+        asleep (0 with towing.net_model full); net_sleeps, net_wakes: how often it fell
+        asleep and woke."""
+        sleep = self.solver.net_sleep
+        if sleep is None:
+            return {'net_asleep_share': 0.0, 'net_sleeps': 0, 'net_wakes': 0}
+        return {'net_asleep_share': sleep.asleep_s / max(self.time_s, 1e-12),
+                'net_sleeps': sleep.sleeps, 'net_wakes': sum(sleep.wakes.values())}
+
+    def wake_net(self) -> bool:
+        """Wake the net if it sleeps on the target (the `command` cause); False if not."""
+        return self.solver.wake_net('command')
 
     def phases(self) -> dict | None:
         """The outcome keys of the closing line and the tether (None without them)."""
@@ -495,7 +522,6 @@ def _body_state(state: np.ndarray, params: np.ndarray) -> dict[str, np.ndarray]:
     """A rigid body's state (STATE_SIZE,) as read-outs, launcher frame (copies)."""
     body = target_state(state)
     q = np.ascontiguousarray(body.quaternion)
-    omega = angular_velocity(inverse_inertia_world(rotation(q), params),
-                             np.ascontiguousarray(body.angular_momentum))
+    omega = body_omega(q, np.ascontiguousarray(body.angular_momentum), params)
     return {'position_m': body.position.copy(), 'quaternion_xyzw': q[[1, 2, 3, 0]],
             'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': omega}

@@ -21,13 +21,19 @@ from tethernet_ros.physics.contact import (
 )
 from tethernet_ros.physics.model import NetModel, build_model, tether_properties
 from tethernet_ros.physics.rigging import Rigging
+from tethernet_ros.physics.sleep import NetSleep, advance_asleep, merge, relative_speed, split
 from tethernet_ros.physics.stability import StableStep, stable_step
 from tethernet_ros.physics.state import ContactState, Net, NetState, Target
 from tethernet_ros.physics.target import (
+    E_BODY_STEPS,
+    E_LAST_BODY,
+    E_LONGEST_STREAK,
+    E_STREAK_START,
     N_BOX,
     N_EVENTS,
     N_TPARAMS,
     STATE_SIZE,
+    STREAK_GAP_S,
     T_MASS,
     TargetModel,
     angular_velocity,
@@ -88,6 +94,12 @@ class Solver:
         self._state = NetState(self.x, self.v, np.zeros_like(self.x), self.tension, self.folded)
         self._net = self._build_net(cfg)
         self._setup_contact(cfg)
+        self.net_sleep = (NetSleep(cfg.towing, model.mass, self.rig.bridle)
+                          if cfg.towing.net_model == 'rigid' and self.target is not None
+                          and self.rig.tether is not None and not model.gravity.any()
+                          else None)
+        self._asleep: Target | None = None  # the composite's container while asleep
+        self._energy_every = steps_per_interval(self.dt_s, 1.0)  # steps, asleep
         self.initial_energy = self.energy()['total_j']
         self.last_energy: tuple[int, dict[str, float]] = (-1, {})  # (steps, energy()) of
         #                                                 the last advance's runaway check
@@ -137,6 +149,18 @@ class Solver:
     def advance(self, n_steps: int) -> None:
         """Take n_steps; raise DivergenceError on a non-finite state or runaway energy."""
         rig = self.rig
+        if self._asleep is not None:
+            chaser_before = rig.chaser[0:3].copy()
+            self._advance_asleep(n_steps)
+            rig.note_thrust_work(chaser_before)
+            self.steps += n_steps
+            if not (np.isfinite(self.tstate).all() and np.isfinite(rig.chaser).all()):
+                raise DivergenceError(f'solver diverged at t = {self.time_s:.4f} s: non-finite '
+                                      'state of the target or the chaser (net asleep)',
+                                      time_s=self.time_s)
+            if (self.steps - n_steps) // self._energy_every < self.steps // self._energy_every:
+                self._check_energy()  # asleep: the net's elements are rigid, once a second
+            return
         if self.self_contact or self.target is not None or rig.present:
             chaser_before = rig.chaser[0:3].copy()
             finite = kernels.advance_contact(
@@ -150,6 +174,10 @@ class Solver:
             raise DivergenceError(f'solver diverged at t = {self.time_s:.4f} s: non-finite '
                                   f'state (dt {self.dt_s:.3g} s, stable {self.stable.dt_s:.3g} s)',
                                   time_s=self.time_s)
+        self._check_energy()
+
+    def _check_energy(self) -> None:
+        rig = self.rig
         self.last_energy = (self.steps, self.energy())
         energy = self.last_energy[1]['total_j']
         if energy > ENERGY_RUNAWAY_FACTOR * (self.initial_energy + rig.work_in()) + 1e-9:
@@ -157,6 +185,57 @@ class Solver:
                 f'solver diverged at t = {self.time_s:.4f} s: energy {energy:.4g} J is over '
                 f'{ENERGY_RUNAWAY_FACTOR:g}x the initial {self.initial_energy:.4g} J',
                 time_s=self.time_s)
+
+    @property
+    def asleep(self) -> bool:
+        """The net rides the target as one rigid body (towing.net_model rigid)."""
+        return self._asleep is not None
+
+    def _touching(self) -> bool:
+        return 0.0 <= self.time_s - self.events[E_LAST_BODY] <= STREAK_GAP_S
+
+    def observe_sleep(self) -> None:
+        """At a record instant once the line has closed: put the settled net to sleep or
+        wake it as NetSleep judges (nothing without towing.net_model rigid)."""
+        sleep, rig = self.net_sleep, self.rig
+        if sleep is None:
+            return
+        attach = rig.tether_ends(self.x)[0]
+        if sleep.asleep:
+            cause = sleep.wake_cause(rig.tether_tension_n, attach)
+            if cause is not None:
+                self.wake_net(cause)
+            return
+        speed = relative_speed(self.x, self.v, self.tstate, self.target_omega())
+        if sleep.quiet(self.time_s, speed, self._touching(), rig.tether_tension_n):
+            composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
+                              rig.bridle)
+            sleep.fall_asleep(composite, attach)
+            self._asleep = Target(*target_state(composite.state), composite.params,
+                                  np.zeros((0, N_BOX)), new_events())
+            split(composite, self.x, self.v, self.tstate, self.tparams)
+
+    def wake_net(self, cause: str = 'command') -> bool:
+        """Wake the sleeping net (its nodes keep the body's velocity field); False if it
+        was not asleep."""
+        if self._asleep is None:
+            return False
+        split(self.net_sleep.wake(cause), self.x, self.v, self.tstate, self.tparams)
+        self._asleep = None
+        return True
+
+    def _advance_asleep(self, n_steps: int) -> None:
+        """Step the composite, then write the nodes and the target from it; the body
+        contact the net had at sleep lasts."""
+        sleep, events = self.net_sleep, self.events
+        advance_asleep(self._asleep, sleep.composite.bridle_body, self.rig.container,
+                       self._contact, self.dt_s, n_steps)
+        split(sleep.composite, self.x, self.v, self.tstate, self.tparams)
+        sleep.asleep_s += n_steps * self.dt_s
+        now = (self.steps + n_steps) * self.dt_s
+        events[E_LAST_BODY] = now
+        events[E_BODY_STEPS] += n_steps
+        events[E_LONGEST_STREAK] = max(events[E_LONGEST_STREAK], now - events[E_STREAK_START])
 
     def energy(self) -> dict[str, float]:
         """Kinetic (half-step velocities), elastic and gravitational energy in J."""

@@ -161,6 +161,13 @@ def rigid_motion(target, out):
     out[6:9] = target.position
 
 
+@njit(cache=True, boundscheck=False)
+def body_omega(quaternion, angular_momentum, params):
+    """Omega = R I^-1 R^T L (rad/s) of a rigid body: one call from Python."""
+    return angular_velocity(inverse_inertia_world(rotation(quaternion), params),
+                            angular_momentum)
+
+
 def spin_rate_deg_s(state: np.ndarray, params: np.ndarray) -> float:
     """|omega| (deg/s) of the target in one state (STATE_SIZE,)."""
     views = target_state(state)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from tethernet_ros.physics.target import T_MASS, angular_velocity, inverse_inertia_world, rotation
@@ -52,8 +53,6 @@ def tether_step(x, v, inv_mass, bridle, chaser, attach_body, state, params, dt):
     opposite impulses on the bridle nodes (`bridle`, int array; shared equally) and on the
     chaser (a rigid body container, state.Target) at its attach point; the spool pays out or
     reels in. `state` and the chaser are updated in place."""
-    r = rotation(chaser.quaternion)
-    off = r @ attach_body
     share = 1.0 / bridle.shape[0]
     cx = cy = cz = cvx = cvy = cvz = 0.0
     for b in bridle:
@@ -63,6 +62,25 @@ def tether_step(x, v, inv_mass, bridle, chaser, attach_body, state, params, dt):
         cvx += share * v[b, 0]
         cvy += share * v[b, 1]
         cvz += share * v[b, 2]
+    j = pull_on_chaser(cx, cy, cz, cvx, cvy, cvz, chaser, attach_body, state, params, dt)
+    if j[0] == 0.0 and j[1] == 0.0 and j[2] == 0.0:
+        return
+    for b in bridle:
+        im = share * inv_mass[b]
+        v[b, 0] -= j[0] * im
+        v[b, 1] -= j[1] * im
+        v[b, 2] -= j[2] * im
+
+
+@njit(cache=True, boundscheck=False)
+def pull_on_chaser(cx, cy, cz, cvx, cvy, cvz, chaser, attach_body, state, params, dt):
+    """The tether's step between the net's end at (cx, cy, cz), moving at (cvx, cvy, cvz),
+    and the chaser's attach point: the spool pays out or reels in, the chaser takes the
+    impulse T dt toward the net; returns that impulse (3,) N s (zero when slack), which the
+    caller applies, reversed, to the net's end."""
+    j = np.zeros(3)
+    r = rotation(chaser.quaternion)
+    off = r @ attach_body
     pos, vel, ang = chaser.position, chaser.velocity, chaser.angular_momentum
     dx = cx - pos[0] - off[0]
     dy = cy - pos[1] - off[1]
@@ -70,7 +88,7 @@ def tether_step(x, v, inv_mass, bridle, chaser, attach_body, state, params, dt):
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d < 1e-12:
         state[S_TENSION] = 0.0
-        return
+        return j
     ux, uy, uz = dx / d, dy / d, dz / d
     w = angular_velocity(inverse_inertia_world(r, chaser.params), ang)
     pvx = vel[0] + w[1] * off[2] - w[2] * off[1]   # attach point velocity V + omega x r
@@ -79,13 +97,8 @@ def tether_step(x, v, inv_mass, bridle, chaser, attach_body, state, params, dt):
     rate = (cvx - pvx) * ux + (cvy - pvy) * uy + (cvz - pvz) * uz
     t = _spool(state, params, d, rate, dt)
     if t == 0.0:
-        return
+        return j
     jx, jy, jz = t * ux * dt, t * uy * dt, t * uz * dt  # on the chaser, toward the net
-    for b in bridle:
-        im = share * inv_mass[b]
-        v[b, 0] -= jx * im
-        v[b, 1] -= jy * im
-        v[b, 2] -= jz * im
     inv_m = 1.0 / chaser.params[T_MASS]
     vel[0] += jx * inv_m
     vel[1] += jy * inv_m
@@ -93,6 +106,8 @@ def tether_step(x, v, inv_mass, bridle, chaser, attach_body, state, params, dt):
     ang[0] += off[1] * jz - off[2] * jy
     ang[1] += off[2] * jx - off[0] * jz
     ang[2] += off[0] * jy - off[1] * jx
+    j[0], j[1], j[2] = jx, jy, jz
+    return j
 
 
 @njit(cache=True, boundscheck=False)

@@ -1,0 +1,234 @@
+"""The towing model's cost and accuracy: the settled net asleep on the target (towing.net_model
+rigid) against every node integrated (full, the reference); docs/benchmarks.md.
+
+    nice -n 5 .venv/bin/python bench/towing.py speed      # medians of 3, subdivisions 1 and 4
+    nice -n 5 .venv/bin/python bench/towing.py accuracy   # seeds 0-15 + robustness, both models
+    .venv/bin/python bench/towing.py accuracy --seeds 0 1 --duration 60 --cases base
+
+`speed` (bench/results/towing.json): per model and subdivisions, the default mission's wall time
+per simulated second by phase (until the line closed, towing awake, towing asleep), the real-time
+factor, the share of the run asleep over time (every 10 s), the wakes by cause; beside them the
+truss-only step of the same process (ns per element-step, the paper's deployment).
+`accuracy` (bench/results/towing_accuracy.json): per case and seed both models' result, residual
+rate, detumbled time, peak tether tension, closest approach; the target's rate over the 10 s
+after the net first fell asleep against the full model's (both runs are the same run until
+then: nothing differs before the first sleep), as RMS; and the acceptance checks per case.
+Two processes at most (the machine has two cores).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import statistics
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / 'bench'))
+from tethernet_ros.capture.run import CaptureRun  # noqa: E402
+from tethernet_ros.config import load_config  # noqa: E402
+
+MISSION = ROOT / 'config' / 'default.yaml'
+RESULTS = ROOT / 'bench' / 'results'
+CASES = {
+    'base': [],
+    'spin 30 deg/s': ['target.spin_rate_deg_s=30'],
+    'mass 750 kg': ['target.mass_kg=750'],
+    'axis tilted 45 deg': ['target.spin_axis_x=0.7071067811865476',
+                           'target.spin_axis_z=0.7071067811865476'],
+}
+MODELS = ('full', 'rigid')
+PHASES = ('until closed', 'towing awake', 'towing asleep')
+FOLLOW_S = 10.0  # the window after the first sleep compared state by state
+# the issue's bars (distributions: the detumble is chaotic)
+MEDIAN_FRACTION, PEAK_TENSION_N, CLOSEST_M, FOLLOW_RMS_DEG_S = 0.15, 1.0, 1.0, 0.1
+
+
+def fly(job: tuple[int, list[str], str, float, int]) -> dict:
+    """One mission: seed, overrides, net model, duration (s), subdivisions."""
+    seed, overrides, model, duration_s, subdivisions = job
+    cfg = load_config(MISSION, [*overrides, f'towing.net_model={model}',
+                                f'solver.duration_s={duration_s}',
+                                f'net.subdivisions={subdivisions}'])
+    run = CaptureRun(cfg, seed=seed)
+    run.launch()
+    s = run.solver
+    wall = dict.fromkeys(PHASES, 0.0)
+    sim = dict.fromkeys(PHASES, 0.0)
+    asleep_at, first_sleep_s = [], None
+    start = time.perf_counter()
+    while not run.finished and run.state != 'diverged':
+        phase = ('until closed' if run.closed_s is None
+                 else 'towing asleep' if s.asleep else 'towing awake')
+        t0, sim0 = time.perf_counter(), s.time_s
+        run.advance(run.stride)
+        wall[phase] += time.perf_counter() - t0
+        sim[phase] += s.time_s - sim0
+        if s.asleep and first_sleep_s is None:
+            first_sleep_s = s.time_s
+        if abs(s.time_s / 10.0 - round(s.time_s / 10.0)) * 10.0 < 0.5 * run.stride * s.dt_s:
+            asleep_at.append([round(s.time_s, 2), s.asleep])
+    total = time.perf_counter() - start
+    o = run.outcome()
+    sleep = s.net_sleep
+    return {
+        'seed': seed, 'model': model, 'overrides': overrides, 'subdivisions': subdivisions,
+        'duration_s': duration_s,
+        'state': run.state, 'result': o['result'],
+        'residual_rate_deg_s': o['residual_rate_deg_s'], 'detumbled_s': o['detumbled_s'],
+        'tether_peak_tension_n': o.get('tether_peak_tension_n'),
+        'closest_approach_m': o['closest_approach_m'],
+        'net_asleep_share': o['net_asleep_share'], 'first_sleep_s': first_sleep_s,
+        'wakes': dict(sleep.wakes) if sleep else {}, 'sleeps': sleep.sleeps if sleep else 0,
+        'wall_s': total, 'real_time_factor': s.time_s / total,
+        'wall_per_sim_s': {p: wall[p] / sim[p] if sim[p] else None for p in PHASES},
+        'sim_s': sim, 'asleep_every_10_s': asleep_at,
+        'rate_series': [np.asarray(run._rate_t).tolist(), np.asarray(run._rate).tolist()],
+    }
+
+
+def truss_only_ns() -> float:
+    """The truss-only ns per element-step of the paper's deployment (bench/solver.py's row)."""
+    import solver as solver_bench
+    solver_bench.REPEATS = 1
+    return solver_bench.kernel_row(1)['ns_per_element_step']
+
+
+def _pool_map(jobs: list, workers: int) -> list[dict]:
+    with get_context('spawn').Pool(workers) as pool:
+        out = []
+        for row in pool.imap(fly, jobs):
+            print(f"  {row['model']:5s} seed {row['seed']:2d} {row['overrides']}: "
+                  f"{row['result']}, residual {row['residual_rate_deg_s']:.3f} deg/s, "
+                  f"asleep {row['net_asleep_share']:.2f}, {row['wall_s']:.1f} s", flush=True)
+            out.append(row)
+        return out
+
+
+def speed(args) -> dict:
+    """Medians of `repeats` runs of seed 0 per model and subdivisions."""
+    rows = []
+    for sub in args.subdivisions:
+        for model in MODELS:
+            runs = [fly((0, [], model, args.duration, sub)) for _ in range(args.repeats)]
+            runs.sort(key=lambda r: r['wall_s'])
+            median = runs[len(runs) // 2]
+            median.pop('rate_series')
+            median['wall_s_all'] = [r['wall_s'] for r in runs]
+            rows.append(median)
+            print(f"{model} sub {sub}: {median['real_time_factor']:.2f}x real time, asleep "
+                  f"{median['net_asleep_share']:.2f}", flush=True)
+    return {'truss_only_ns_per_element_step': truss_only_ns(), 'duration_s': args.duration,
+            'rows': rows, 'machine': platform.processor() or platform.machine()}
+
+
+def _follow_rms(full: dict, rigid: dict) -> float | None:
+    """RMS (deg/s) of the rigid run's target rate minus the full run's over FOLLOW_S after
+    the first sleep (the same record instants)."""
+    if rigid['first_sleep_s'] is None:
+        return None
+    t, a = (np.asarray(v) for v in full['rate_series'])
+    b = np.asarray(rigid['rate_series'][1])
+    window = (t >= rigid['first_sleep_s']) & (t <= rigid['first_sleep_s'] + FOLLOW_S)
+    return float(np.sqrt(np.mean((a[window] - b[window]) ** 2)))
+
+
+def _checks(pairs: list[tuple[dict, dict]]) -> dict:
+    def med(rows, key):
+        values = [r[key] for r in rows if r[key] is not None]
+        return statistics.median(values) if values else None
+
+    full, rigid = [p[0] for p in pairs], [p[1] for p in pairs]
+    out = {}
+    for key in ('residual_rate_deg_s', 'detumbled_s'):
+        a, b = med(full, key), med(rigid, key)
+        fa = [r[key] for r in full if r[key] is not None]
+        fb = [r[key] for r in rigid if r[key] is not None]
+        out[key] = {'median_full': a, 'median_rigid': b,
+                    'range_full': [min(fa), max(fa)] if fa else None,
+                    'range_rigid': [min(fb), max(fb)] if fb else None,
+                    'detumbled_count': [len(fa), len(fb)],
+                    'median_within': (a is not None and b is not None
+                                      and abs(b - a) <= MEDIAN_FRACTION * a),
+                    'ranges_overlap': bool(fa and fb and min(fb) <= max(fa)
+                                           and min(fa) <= max(fb))}
+    follow = [_follow_rms(f, r) for f, r in pairs]
+    out['same_result'] = all(f['result'] == r['result'] for f, r in pairs)
+    out['peak_tension_diff_n'] = max(abs(f['tether_peak_tension_n'] - r['tether_peak_tension_n'])
+                                     for f, r in pairs)
+    out['closest_approach_diff_m'] = max(abs(f['closest_approach_m'] - r['closest_approach_m'])
+                                         for f, r in pairs)
+    out['follow_rms_deg_s'] = follow
+    out['pass'] = bool(out['same_result'] and out['peak_tension_diff_n'] <= PEAK_TENSION_N
+                       and out['closest_approach_diff_m'] <= CLOSEST_M
+                       and all(v is not None and v <= FOLLOW_RMS_DEG_S for v in follow)
+                       and all(out[k]['median_within'] and out[k]['ranges_overlap']
+                               for k in ('residual_rate_deg_s', 'detumbled_s')))
+    out['asleep_share_median'] = statistics.median(r['net_asleep_share'] for r in rigid)
+    out['wall_s_median'] = {'full': statistics.median(r['wall_s'] for r in full),
+                            'rigid': statistics.median(r['wall_s'] for r in rigid)}
+    return out
+
+
+def accuracy(args) -> dict:
+    """Both models over the seeds of every case."""
+    jobs = []
+    for case in args.cases:
+        seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
+        jobs += [(seed, CASES[case], model, args.duration, 1) for seed in seeds
+                 for model in MODELS]
+    cache = json.loads(args.full_cache.read_text()) if args.full_cache.exists() else []
+    known = {(r['seed'], tuple(r['overrides']), r['duration_s']): r for r in cache}
+    reused = [known[(j[0], tuple(j[1]), j[3])] for j in jobs
+              if j[2] == 'full' and (j[0], tuple(j[1]), j[3]) in known]
+    jobs = [j for j in jobs if j[2] == 'rigid' or (j[0], tuple(j[1]), j[3]) not in known]
+    rows = _pool_map(jobs, args.workers) + reused
+    args.full_cache.write_text(json.dumps(
+        [r for r in rows if r['model'] == 'full'], default=lambda v: None))
+    by = {(r['seed'], tuple(r['overrides']), r['model']): r for r in rows}
+    cases = {}
+    for case in args.cases:
+        seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
+        pairs = [(by[(s, tuple(CASES[case]), 'full')], by[(s, tuple(CASES[case]), 'rigid')])
+                 for s in seeds]
+        cases[case] = {'checks': _checks(pairs),
+                       'runs': [{k: v for k, v in r.items() if k != 'rate_series'}
+                                for p in pairs for r in p]}
+        print(case, json.dumps(cases[case]['checks'], default=str), flush=True)
+    return {'duration_s': args.duration, 'cases': cases,
+            'settings': {k: load_config(MISSION).towing.__dict__[k] for k in (
+                'sleep_speed_mps', 'sleep_hold_s', 'wake_tension_fraction', 'wake_tension_n',
+                'wake_angle_deg')}}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument('mode', choices=('speed', 'accuracy'))
+    p.add_argument('--duration', type=float, default=180.0)
+    p.add_argument('--subdivisions', type=int, nargs='+', default=[1, 4])
+    p.add_argument('--repeats', type=int, default=3)
+    p.add_argument('--seeds', type=int, nargs='+', default=list(range(16)))
+    p.add_argument('--robust-seeds', type=int, default=4)
+    p.add_argument('--cases', nargs='+', default=list(CASES), choices=list(CASES))
+    p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--out', type=Path)
+    p.add_argument('--full-cache', type=Path, default=Path('/tmp/tethernet_towing_full.json'),
+                   help='the full model\'s runs, kept and reused (they do not depend on the '
+                   'towing.sleep_* and wake_* settings)')
+    args = p.parse_args()
+    doc = speed(args) if args.mode == 'speed' else accuracy(args)
+    out = args.out or RESULTS / ('towing.json' if args.mode == 'speed'
+                                 else 'towing_accuracy.json')
+    out.write_text(json.dumps(doc, indent=1, default=lambda v: None if v is math.inf else v))
+    print('wrote', out)
+
+
+if __name__ == '__main__':
+    main()
