@@ -101,10 +101,14 @@ def truss_only_ns() -> float:
     return solver_bench.kernel_row(1)['ns_per_element_step']
 
 
-def _pool_map(jobs: list, workers: int) -> list[dict]:
+def _pool_map(jobs: list, workers: int, cache: Path, cached: list[dict]) -> list[dict]:
+    """The jobs' rows; each full-model row is added to the cache file as it comes."""
     with get_context('spawn').Pool(workers) as pool:
         out = []
-        for row in pool.imap(fly, jobs):
+        for row in pool.imap_unordered(fly, jobs):
+            if row['model'] == 'full':
+                cached.append(row)
+                cache.write_text(json.dumps(cached, default=lambda v: None))
             print(f"  {row['model']:5s} seed {row['seed']:2d} {row['overrides']}: "
                   f"{row['result']}, residual {row['residual_rate_deg_s']:.3f} deg/s, "
                   f"asleep {row['net_asleep_share']:.2f}, {row['wall_s']:.1f} s", flush=True)
@@ -189,9 +193,7 @@ def accuracy(args) -> dict:
     reused = [known[(j[0], tuple(j[1]), j[3])] for j in jobs
               if j[2] == 'full' and (j[0], tuple(j[1]), j[3]) in known]
     jobs = [j for j in jobs if j[2] == 'rigid' or (j[0], tuple(j[1]), j[3]) not in known]
-    rows = _pool_map(jobs, args.workers) + reused
-    args.full_cache.write_text(json.dumps(
-        [r for r in rows if r['model'] == 'full'], default=lambda v: None))
+    rows = _pool_map(jobs, args.workers, args.full_cache, cache) + reused
     by = {(r['seed'], tuple(r['overrides']), r['model']): r for r in rows}
     cases = {}
     for case in args.cases:

@@ -119,8 +119,8 @@ def _momentum_scale(s) -> float:
 def towed_asleep():
     """The default mission with the towing schedule (detumble off, no thrust: the tether's
     pull is internal), the hold too long to fall asleep by itself, run for 20 s (the net
-    settled: the RMS relative speed is some 0.07 m/s then); then put to sleep at once by
-    `observe_sleep` with a zero hold. The momenta and energy just before."""
+    settled); then judged over one record interval with a zero hold, so that it falls asleep
+    at once. The momenta and energy just before."""
     cfg = load_config(MISSION, ['towing.net_model=rigid', 'detumble.enabled=false',
                                 'towing.force_n=0', 'solver.duration_s=60',
                                 'towing.sleep_hold_s=600'])
@@ -129,9 +129,11 @@ def towed_asleep():
     s = run.solver
     run.advance(int(20.0 / s.dt_s))
     assert not s.asleep
-    before = (s.momentum(), s.angular_momentum(), s.energy()['total_j'])
     s.net_sleep.hold_s = 0.0
-    s.observe_sleep()
+    s.observe_sleep()  # judged now; then one record interval of the solver alone (no judging)
+    s.advance(run.stride)
+    before = (s.momentum(), s.angular_momentum(), s.energy()['total_j'])
+    s.observe_sleep()  # the displacement over that interval is far below 0.05 m/s x 0.01 s
     s.net_sleep.hold_s = 600.0
     assert s.asleep, 'the net is not quiet at 20 s'
     return run, before
@@ -180,18 +182,37 @@ def _winch_step(model: str) -> dict:
     run = CaptureRun(cfg, seed=0)
     run.launch()
     s = run.solver
-    run.advance(int(round(25.0 / s.dt_s / run.stride)) * run.stride)
+    slept = None  # the nodes in the body's frame at the instant the net fell asleep
+    while s.time_s < 25.0 - 1e-9:
+        run.advance(run.stride)
+        if slept is None and s.asleep:
+            slept = _in_body(s, s.x)
     asleep_at_step, start, b0 = s.asleep, s.time_s, _bridle_in_body(s)
     run.command(winch_tension_n=30.0)
-    woke_s = None
+    woke_s, woken_shift_m, deepest_m = None, None, 0.0
     while s.time_s < start + 5.75:
         run.advance(run.stride)
         if woke_s is None and asleep_at_step and not s.asleep:
-            woke_s = s.time_s
+            woke_s = s.time_s  # woken at this record instant: no step since
+            woken_shift_m = float(np.abs(_in_body(s, s.x) - slept).max())
+        deepest_m = max(deepest_m, _deepest_in_body(run))
     return {'asleep_at_step': asleep_at_step, 'step_s': start, 'woke_s': woke_s,
             'slide_m': float(np.linalg.norm(_bridle_in_body(s) - b0)),
-            'tension_n': s.rig.tether_tension_n,
+            'tension_n': s.rig.tether_tension_n, 'woken_shift_m': woken_shift_m,
+            'deepest_in_body_m': deepest_m,
             'wakes': dict(s.net_sleep.wakes) if s.net_sleep else None}
+
+
+def _in_body(s, points: np.ndarray) -> np.ndarray:
+    """Points (n, 3) in the target's frame (m)."""
+    return (points - s.tstate[0:3]) @ rotation(np.ascontiguousarray(s.tstate[6:10]))
+
+
+def _deepest_in_body(run) -> float:
+    """How deep the deepest node centre lies inside the main body's box (m; 0 if none)."""
+    box = run.target.boxes[0]
+    depth = (box[3:6] - np.abs(_in_body(run.solver, run.solver.x) - box[0:3])).min(axis=1)
+    return float(max(depth.max(), 0.0))
 
 
 def test_a_tension_step_wakes_the_net_and_it_slides_as_the_full_one():
@@ -207,3 +228,7 @@ def test_a_tension_step_wakes_the_net_and_it_slides_as_the_full_one():
     # the woken net slides as the full one: within a third of its slide
     assert abs(rigid['slide_m'] - full['slide_m']) < full['slide_m'] / 3
     assert abs(rigid['tension_n'] - full['tension_n']) < 1.0  # the issue's peak tension bar
+    # woken, every node is where it fell asleep on the body (round-off of the frames' products
+    # over some 1e4 steps), and no node enters the body after
+    assert rigid['woken_shift_m'] < 1e-9
+    assert rigid['deepest_in_body_m'] == 0.0 and full['deepest_in_body_m'] == 0.0

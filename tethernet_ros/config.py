@@ -228,9 +228,10 @@ class TowingConfig:
                           'target as one rigid body until the load on it changes; '
                           'docs/model.md section 13)', choices=('full', 'rigid'))
     sleep_speed_mps: float = spec(0.05, 0.0, 10.0, 'rigid: the net falls asleep when its '
-                                  'nodes\' median speed relative to the target\'s rigid '
-                                  'motion stays below this')
-    sleep_hold_s: float = spec(0.5, 0.0, 600.0, 'rigid: ... for this long (record instants)')
+                                  'nodes\' median displacement on the target over a hold is '
+                                  'below this x the hold')
+    sleep_hold_s: float = spec(0.5, 0.01, 600.0, 'rigid: the hold (s): the net is judged at '
+                               'record instants this far apart')
     wake_tension_fraction: float = spec(0.25, 0.0, 100.0, 'rigid: wake when the tether\'s '
                                         'tension exceeds the largest of the hold by this '
                                         'fraction plus wake_tension_n')

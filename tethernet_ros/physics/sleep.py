@@ -157,15 +157,6 @@ def bridle_point(c: Composite) -> np.ndarray:
     return body.position + rotation(np.ascontiguousarray(body.quaternion)) @ c.bridle_body
 
 
-def relative_speed(x: np.ndarray, v: np.ndarray, tstate: np.ndarray,
-                   omega: np.ndarray) -> float:
-    """The nodes' median speed (m/s) relative to the target's rigid motion: the bulk of the
-    net (the blocks and the free hem swing on after it has settled)."""
-    t = target_state(tstate)
-    rel = v - t.velocity - np.cross(omega, x - t.position)
-    return float(np.sqrt(np.median(np.einsum('ij,ij->i', rel, rel))))
-
-
 @njit(cache=True, boundscheck=False, nogil=True)
 def advance_asleep(body, bridle_body, rig, contact, dt, n_steps):
     """`kernels.advance_contact` with the net asleep: per step the tether's pull at the
@@ -203,24 +194,24 @@ WAKE_CAUSES = ('tension', 'direction', 'command')
 class NetSleep:
     """When the net falls asleep on the target and when it wakes (towing.net_model rigid).
 
-    Judged by the caller at record instants (`observe`), from the line's closing on: asleep
-    once the nodes' median speed relative to the target's rigid motion has stayed below
-    towing.sleep_speed_mps for towing.sleep_hold_s while the net touches the body; awake
+    Judged by the caller at record instants (`quiet`, `wake_cause`), from the line's closing
+    on: asleep once the nodes' median displacement on the target over towing.sleep_hold_s is
+    below towing.sleep_speed_mps x that hold, the net touching the body within it; awake
     again when the tether's tension exceeds the largest it carried awake since the line closed
     by towing.wake_tension_fraction
     plus towing.wake_tension_n, when the pull's direction in the body's frame turns more than
     towing.wake_angle_deg from its direction at sleep (judged above wake_tension_n), or on
     `wake()`."""
 
-    def __init__(self, towing, mass: np.ndarray, bridle: np.ndarray):
+    def __init__(self, towing, bridle: np.ndarray):
         self.speed_mps = towing.sleep_speed_mps
         self.hold_s = towing.sleep_hold_s
         self.tension_fraction = towing.wake_tension_fraction
         self.tension_n = towing.wake_tension_n
         self.cos_angle = math.cos(math.radians(towing.wake_angle_deg))
-        self.mass, self.bridle = mass, bridle
+        self.bridle = bridle
         self.composite: Composite | None = None
-        self.quiet_since_s: float | None = None
+        self._judged: tuple[float, np.ndarray] | None = None  # last judged instant, nodes
         self.proof_n = 0.0  # the largest tension the awake net has carried since closing
         self.wake_above_n = math.inf
         self.pull_body = np.zeros(3)  # the pull's direction at sleep, composite frame
@@ -250,15 +241,22 @@ class NetSleep:
             return 'direction'
         return None
 
-    def quiet(self, time_s: float, speed_mps: float, touching: bool, tension_n: float) -> bool:
-        """Note one awake record instant; True when the net may fall asleep now."""
+    def quiet(self, time_s: float, nodes_body: np.ndarray, touching: bool,
+              tension_n: float) -> bool:
+        """Note one awake record instant (`nodes_body`: the nodes in the target's frame);
+        True when the net may fall asleep now: a hold has passed since the last judged
+        instant, over which the nodes' median displacement on the body, per second, stayed
+        below sleep_speed_mps (a mean over the hold: the instants' speeds jitter with the
+        contact impulses), the net touching the body within it."""
         self.proof_n = max(self.proof_n, tension_n)
-        if speed_mps >= self.speed_mps or not touching:
-            self.quiet_since_s = None
+        if self._judged is not None and time_s - self._judged[0] < self.hold_s - 1e-9:
             return False
-        if self.quiet_since_s is None:
-            self.quiet_since_s = time_s
-        return time_s - self.quiet_since_s >= self.hold_s - 1e-9
+        last, self._judged = self._judged, (time_s, nodes_body.copy())
+        if last is None or not touching:
+            return False
+        moved = np.sqrt(np.median(np.einsum('ij,ij->i', nodes_body - last[1],
+                                            nodes_body - last[1])))
+        return moved < self.speed_mps * (time_s - last[0])
 
     def fall_asleep(self, composite: Composite, attach_point: np.ndarray) -> None:
         """Asleep from now on as `composite`; the load's reference is the largest
@@ -266,7 +264,7 @@ class NetSleep:
         self.composite = composite
         self.wake_above_n = self.proof_n * (1.0 + self.tension_fraction) + self.tension_n
         self.pull_body = self.pull_direction(attach_point)
-        self.quiet_since_s = None
+        self._judged = None
         self.sleeps += 1
 
     def wake(self, cause: str) -> Composite:

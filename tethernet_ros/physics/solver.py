@@ -21,7 +21,7 @@ from tethernet_ros.physics.contact import (
 )
 from tethernet_ros.physics.model import NetModel, build_model, tether_properties
 from tethernet_ros.physics.rigging import Rigging
-from tethernet_ros.physics.sleep import NetSleep, advance_asleep, merge, relative_speed, split
+from tethernet_ros.physics.sleep import NetSleep, advance_asleep, merge, split
 from tethernet_ros.physics.stability import StableStep, stable_step
 from tethernet_ros.physics.state import ContactState, Net, NetState, Target
 from tethernet_ros.physics.target import (
@@ -94,7 +94,7 @@ class Solver:
         self._state = NetState(self.x, self.v, np.zeros_like(self.x), self.tension, self.folded)
         self._net = self._build_net(cfg)
         self._setup_contact(cfg)
-        self.net_sleep = (NetSleep(cfg.towing, model.mass, self.rig.bridle)
+        self.net_sleep = (NetSleep(cfg.towing, self.rig.bridle)
                           if cfg.towing.net_model == 'rigid' and self.target is not None
                           and self.rig.tether is not None and not model.gravity.any()
                           else None)
@@ -191,8 +191,10 @@ class Solver:
         """The net rides the target as one rigid body (towing.net_model rigid)."""
         return self._asleep is not None
 
-    def _touching(self) -> bool:
-        return 0.0 <= self.time_s - self.events[E_LAST_BODY] <= STREAK_GAP_S
+    def _touching(self, within_s: float) -> bool:
+        """The net touched the body within the last `within_s` (a wrapped net's contact
+        comes and goes from step to step)."""
+        return 0.0 <= self.time_s - self.events[E_LAST_BODY] <= max(within_s, STREAK_GAP_S)
 
     def observe_sleep(self) -> None:
         """At a record instant once the line has closed: put the settled net to sleep or
@@ -206,8 +208,10 @@ class Solver:
             if cause is not None:
                 self.wake_net(cause)
             return
-        speed = relative_speed(self.x, self.v, self.tstate, self.target_omega())
-        if sleep.quiet(self.time_s, speed, self._touching(), rig.tether_tension_n):
+        nodes_body = (self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
+            self.tstate[6:10]))
+        if sleep.quiet(self.time_s, nodes_body, self._touching(sleep.hold_s),
+                       rig.tether_tension_n):
             composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
                               rig.bridle)
             sleep.fall_asleep(composite, attach)
