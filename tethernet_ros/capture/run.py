@@ -318,13 +318,12 @@ class CaptureRun:
         s, rig = self.solver, self.solver.rig
         if self._sensed is not None and self._sensed[0] == s.steps:
             return self._sensed[1]
-        target, chaser = self.target_state(), self.chaser_state()
-        spool, bridle = rig.tether_ends(s.x)
-        axis = rotation(np.ascontiguousarray(rig.chaser[6:10])) @ rig.attach_body
-        sense = Sense(target['position_m'], target['velocity_mps'],
-                      target['angular_velocity_rad_s'], s.tstate[10:13].copy(),
-                      chaser['position_m'], chaser['velocity_mps'],
-                      chaser['angular_velocity_rad_s'], spool,
+        t, c = s.tstate, rig.chaser
+        spool, bridle = rig.tether_end_points(s.x)
+        axis = rotation(np.ascontiguousarray(c[6:10])) @ rig.attach_body
+        sense = Sense(t[0:3].copy(), t[3:6].copy(), _omega(t, self.target.params),
+                      t[10:13].copy(), c[0:3].copy(), c[3:6].copy(),
+                      _omega(c, rig.chaser_params), spool,
                       axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
                       float(self.target.params[T_MASS]), float(rig.chaser_params[T_MASS]),
                       float(rig.chaser_params[T_IX]))
@@ -518,10 +517,15 @@ class CaptureRun:
 
 
 
+def _omega(state: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """A rigid body's angular velocity (rad/s, launcher frame) from its state."""
+    return body_omega(np.ascontiguousarray(state[6:10]), np.ascontiguousarray(state[10:13]),
+                      params)
+
+
 def _body_state(state: np.ndarray, params: np.ndarray) -> dict[str, np.ndarray]:
     """A rigid body's state (STATE_SIZE,) as read-outs, launcher frame (copies)."""
     body = target_state(state)
-    q = np.ascontiguousarray(body.quaternion)
-    omega = body_omega(q, np.ascontiguousarray(body.angular_momentum), params)
-    return {'position_m': body.position.copy(), 'quaternion_xyzw': q[[1, 2, 3, 0]],
-            'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': omega}
+    return {'position_m': body.position.copy(),
+            'quaternion_xyzw': body.quaternion[[1, 2, 3, 0]].copy(),
+            'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': _omega(state, params)}

@@ -321,6 +321,10 @@ class Rigging:
         """The closing line's path (m, 3), None without a line."""
         return x[self.path] if self.line is not None else None
 
+    def tether_end_points(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`tether_ends` as two arrays (tether on)."""
+        return _ends(x, self.chaser, self.attach_body, self.bridle)
+
     def tether_ends(self, x: np.ndarray) -> np.ndarray | None:
         """(2, 3): the chaser's spool point and the bridle centroid; None without a tether."""
         if self.tether is None:

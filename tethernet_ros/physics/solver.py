@@ -202,7 +202,7 @@ class Solver:
         sleep, rig = self.net_sleep, self.rig
         if sleep is None:
             return
-        attach = rig.tether_ends(self.x)[0]
+        attach = rig.tether_end_points(self.x)[0]
         if sleep.asleep:
             cause = sleep.wake_cause(rig.tether_tension_n, attach)
             if cause is not None:
