@@ -35,6 +35,7 @@ RESET = '~/reset'
 PAUSE = '~/pause'
 CLOSE = '~/close'
 STEP = '~/step'
+WAKE_NET = '~/wake_net'
 TETHER_JOINT = 'main_tether'    # the JointState names of the two lines
 CLOSING_LINE_JOINT = 'closing_line'
 
@@ -42,7 +43,8 @@ CLOSING_LINE_JOINT = 'closing_line'
 TOPICS = [
     (CLOCK, 'rosgraph_msgs/msg/Clock', 'every tick (node.step_rate_hz)',
      'simulated time, every tick'),
-    (NET_MARKERS, 'visualization_msgs/msg/MarkerArray', 'node.markers_rate_hz',
+    (NET_MARKERS, 'visualization_msgs/msg/MarkerArray', 'node.markers_rate_hz '
+     '(node.asleep_markers_rate_hz while the net is asleep, and when it falls asleep and wakes)',
      'tethers (LINE_LIST by tension), nodes, blocks, target body and wings (CUBE)'),
     (BLOCK_POSES, 'geometry_msgs/msg/PoseArray', 'node.blocks_rate_hz',
      'positions of blocks 1-10'),
@@ -94,6 +96,8 @@ SERVICES = [
      'with closing.enabled, not already closing)'),
     (STEP, 'std_srvs/srv/Trigger', 'advance node.step_periods control periods and answer '
      'when done (node.lockstep only)'),
+    (WAKE_NET, 'std_srvs/srv/Trigger', 'wake the net asleep on the target (towing.net_model '
+     'rigid; cause `command`)'),
 ]
 
 # markers: namespace `tethernet` ids 0-2, namespace `target` ids 10 and up (body, wings),
@@ -106,12 +110,15 @@ MARKER_TETHERS, MARKER_NODES, MARKER_BLOCKS, MARKER_TARGET_BOXES = 0, 1, 2, 10
 MARKER_CLOSING_LINE, MARKER_MAIN_TETHER, MARKER_CHASER = 0, 0, 1
 
 # `~/metrics`: name[k] labels position[k], in this order (0/1 flags, -1 for unknown times;
-# the last three, capture/detumble.py's out_of_reach, from the line's closing on)
+# momentum_along_line to target_axial_rate_deg_s, capture/detumble.py's out_of_reach, from the
+# line's closing on; the last two, with towing.net_model rigid, the net asleep now and the share
+# of the run's time it has been; new names go at the end: indices do not move)
 METRIC_NAMES = ('launch_distance_m', 'long_side_m', 'short_side_m', 'area_m2',
                 'perimeter_area_m2', 'first_contact_s', 'wrapped', 'wing_strike', 'missed',
                 'target_spin_deg_s', 'peak_contact_force_n', 'closed', 'closing_tension_n',
                 'tether_tension_n', 'tether_paid_out_m', 'chaser_distance_m',
-                'momentum_along_line', 'momentum_along_bridle_axis', 'target_axial_rate_deg_s')
+                'momentum_along_line', 'momentum_along_bridle_axis', 'target_axial_rate_deg_s',
+                'net_asleep', 'net_asleep_share')
 
 # `~/control/state`: name[k] labels position[k], in this order. `mode` is the index in
 # CONTROL_MODES of what commands the chaser and the winch: brake (the tether paid out against

@@ -494,6 +494,15 @@ class CaptureRun:
         return {'net_asleep_share': sleep.asleep_s / max(self.time_s, 1e-12),
                 'net_sleeps': sleep.sleeps, 'net_wakes': sum(sleep.wakes.values())}
 
+    def sleep_metrics(self) -> dict[str, float]:
+        """`~/metrics`' net_asleep (0/1) and net_asleep_share now; empty (-1 there) without
+        the sleep model (towing.net_model full, no target or tether, gravity on)."""
+        sleep = self.solver.net_sleep
+        if sleep is None:
+            return {}
+        return {'net_asleep': float(sleep.asleep),
+                'net_asleep_share': self.sleep_outcome()['net_asleep_share']}
+
     def wake_net(self) -> bool:
         """Wake the net if it sleeps on the target (the `command` cause); False if not."""
         return self.solver.wake_net('command')
@@ -514,7 +523,8 @@ class CaptureRun:
                              time_s=s.time_s, wrap_time_s=self.wrap_time_s,
                              finished=self.finished, rig={**s.rig.metrics(
                                  s.x, s.tstate if self.target is not None else None,
-                                 closed=self.closed_s is not None), **self.out_of_reach()})
+                                 closed=self.closed_s is not None), **self.out_of_reach(),
+                                 **self.sleep_metrics()})
 
 
 

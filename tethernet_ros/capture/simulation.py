@@ -52,7 +52,8 @@ class RunResult:
     events_history: np.ndarray | None = None  # (T, N_EVENTS) contact events, target on
     outcome: dict | None = None          # capture outcome, target on
     rig_history: list[dict] | None = None  # closing line and tether metrics, when present
-    #                                        (the line's rest length, CaptureRun.out_of_reach)
+    #                                        (the line's rest length, CaptureRun.out_of_reach
+    #                                        and sleep_metrics)
     chaser_states: np.ndarray | None = None  # (T, 13), tether on
     control_history: list[dict] | None = None  # CaptureRun.control_state(), tether on
 
@@ -117,6 +118,7 @@ def simulate(cfg: Config, *, seed: int | None = None, progress: Progress | None 
             if solver.rig.line is not None:  # for the closing line's state topic
                 rig[-1]['closing_rest_length_m'] = solver.rig.line_rest_m
             rig[-1].update(run.out_of_reach())  # for ~/metrics (from the line's closing)
+            rig[-1].update(run.sleep_metrics())  # and the net asleep (towing.net_model rigid)
         if chaser is not None:
             chaser[k] = solver.rig.chaser
             control.append(run.control_state())
