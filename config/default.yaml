@@ -154,6 +154,7 @@ tethernet_capture:
       real_time_factor: 2.0
       step_rate_hz: 100.0
       markers_rate_hz: 30.0
+      asleep_markers_rate_hz: 2.0
       blocks_rate_hz: 100.0
       metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0

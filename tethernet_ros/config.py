@@ -309,6 +309,11 @@ class NodeConfig:
                                    '0 = as fast as possible')
     step_rate_hz: float = spec(100.0, 1.0, 1000.0, 'timer rate of the stepping loop')
     markers_rate_hz: float = spec(30.0, 0.1, 200.0, 'rate of ~/net_markers')
+    asleep_markers_rate_hz: float = spec(2.0, 0.0, 200.0, 'rate of ~/net_markers and the '
+                                         'live scene while the net is asleep on the target '
+                                         '(towing.net_model rigid), at most markers_rate_hz; '
+                                         'they also go out when it falls asleep and when it '
+                                         'wakes; 0 = only then')
     blocks_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of the block state topics')
     metrics_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of ~/metrics')
     diagnostics_rate_hz: float = spec(2.0, 0.1, 50.0, 'rate of /diagnostics')

@@ -69,6 +69,11 @@ class FoxgloveStreamer:
         self._scene = NetScene(elem_i, elem_j, elem_kind, block_nodes, boxes,
                                tension_scale_n=tension_scale_n)
 
+    def set_time(self, time_s: float) -> None:
+        """Move the server's clock to simulated time `time_s` (also between scenes: the
+        scene's rate drops while the net is asleep, the clock's does not)."""
+        self._server.broadcast_time(_ns(time_s))
+
     def publish(self, time_s: float, x: np.ndarray, tension: np.ndarray,
                 target_state: np.ndarray | None = None, *,
                 closing_line: np.ndarray | None = None,
@@ -77,7 +82,7 @@ class FoxgloveStreamer:
         (e,) N, target state; also moves the server's clock. True if a client got it."""
         if self._scene is None:
             raise RuntimeError('FoxgloveStreamer.publish before set_net')
-        self._server.broadcast_time(_ns(time_s))
+        self.set_time(time_s)
         if not self._scene_channel.has_sinks():
             return False
         self._scene_channel.log(self._scene.encode(time_s, x, tension, target_state,

@@ -1,9 +1,10 @@
 """`tethernet simulate --mcap`: a finished run written as the node would have logged it.
 
-The same topics, types and rates as capture_node (node.* rates, on simulated time), through
-the same RunLog and message builders, and the same `~/metrics` values (outcome.metric_values
-on each recorded frame), so a replay treats both alike. The lines' rates in the state
-topics are taken between recorded frames.
+The same topics, types and rates as capture_node (node.* rates, on simulated time; the
+markers slowed while the net is asleep and at each of its turns), through the same RunLog and
+message builders, and the same `~/metrics` values (outcome.metric_values on each recorded
+frame), so a replay treats both alike. The lines' rates in the state topics are taken between
+recorded frames.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ def write_run(result: RunResult, path: Path) -> RunLog:
                                 ('metrics', n.metrics_rate_hz), ('state', n.state_rate_hz),
                                 ('diagnostics', n.diagnostics_rate_hz))}
     odom_topics = [names.resolved(names.BLOCK_ODOM, k) for k in range(1, 11)]
+    markers_due = _markers_due(result, every['markers'])
     metrics = _frame_metrics(result)
     state = _frame_state(result)
     rig_markers = _frame_rig_markers(result)
@@ -47,7 +49,7 @@ def write_run(result: RunResult, path: Path) -> RunLog:
             x, v, tension = result.positions[k], result.velocities[k], result.tension[k]
             tstate = result.target_states[k] if result.target_states is not None else None
             emit(names.CLOCK, ros_messages.clock(t), t)
-            if k % every['markers'] == 0:
+            if markers_due(k):
                 markers = ros_messages.net_markers(m, x, tension, boxes, tstate,
                                                    n.tension_scale_n) + rig_markers(k)
                 emit(names.NET_MARKERS, ros_messages.markers_message(markers, t), t,
@@ -71,6 +73,27 @@ def write_run(result: RunResult, path: Path) -> RunLog:
                     t), t)
         log.close(result.summary())
     return log
+
+
+def _markers_due(result: RunResult, every: int):
+    """K -> whether recorded frame k has markers: every `every` frames, every
+    node.asleep_markers_rate_hz's while the net is asleep (never at 0), and at each frame it
+    fell asleep or woke at (the net's state from the frames' `~/metrics` net_asleep)."""
+    n = result.config.node
+    rate = min(n.asleep_markers_rate_hz, n.markers_rate_hz)
+    asleep_every = (max(1, int(round(1.0 / (rate * result.config.solver.record_interval_s))))
+                    if rate > 0 else 0)
+    asleep = [r.get('net_asleep') == 1.0 for r in result.rig_history or ()]
+
+    def due(k: int) -> bool:
+        if not asleep:
+            return k % every == 0
+        if k > 0 and asleep[k] != asleep[k - 1]:
+            return True
+        if asleep[k]:
+            return asleep_every > 0 and k % asleep_every == 0
+        return k % every == 0
+    return due
 
 
 def _frame_metrics(result: RunResult):

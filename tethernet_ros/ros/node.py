@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
@@ -33,7 +34,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from tethernet_ros import interface as names
-from tethernet_ros.capture.run import CaptureRun, RunStateError
+from tethernet_ros.capture.run import DIVERGED, CaptureRun, RunStateError
 from tethernet_ros.config import Config
 from tethernet_ros.errors import ConfigError, ModelError
 from tethernet_ros.logs.writer import RunLog
@@ -71,6 +72,7 @@ class CaptureNode(Stepping, Publishing, Node):
                 (Trigger, names.RESET, self._on_reset, service_group),
                 (SetBool, names.PAUSE, self._on_pause, service_group),
                 (Trigger, names.CLOSE, self._on_close, service_group),
+                (Trigger, names.WAKE_NET, self._on_wake_net, service_group),
                 (Trigger, names.STEP, self._on_step, intake_group)):
             self.create_service(kind, name, callback, callback_group=group)
         self._command_subs = [
@@ -107,6 +109,7 @@ class CaptureNode(Stepping, Publishing, Node):
         self._line_rate = bodies.RateOf()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._transitions = [(run.time_s, run.state)]
+        self._markers_asleep = False  # the net's state when the markers last went out
         self._publish_all(force=True)
 
     def _note_state(self) -> None:
@@ -144,6 +147,35 @@ class CaptureNode(Stepping, Publishing, Node):
             response.success = True
             response.message = f'closing from t = {self.run.time_s:.3f} s'
         return response
+
+    def _on_wake_net(self, request, response):
+        with self._locked():
+            why = self._wake_refusal()
+            if why:
+                response.success = False
+                response.message = f'wake_net refused, nothing changed: {why}'
+                return response
+            self.run.wake_net()
+            self._publish_due(time.perf_counter(), turn_only=True)  # the woken net's markers
+            response.success = True
+            response.message = f'net woken at t = {self.run.time_s:.3f} s'
+        return response
+
+    def _wake_refusal(self) -> str:
+        """Why `~/wake_net` cannot wake the net now ('' if it can)."""
+        run = self.run
+        if run.cfg.towing.net_model != 'rigid':
+            return (f'towing.net_model is {run.cfg.towing.net_model}: the net never sleeps '
+                    f'(set it to rigid, then call {names.RESET})')
+        if run.solver.net_sleep is None:
+            return ('the net cannot sleep in this run (towing.net_model rigid needs a target, '
+                    'the main tether and no gravity)')
+        if run.finished or run.state == DIVERGED:
+            return f'the run is over (state "{run.state}")'
+        if not run.solver.asleep:
+            return (f'the net is awake (state "{run.state}"; it falls asleep once settled on '
+                    'the target after the closing line has closed)')
+        return ''
 
     def _on_reset(self, request, response):
         with self._locked():

@@ -1,10 +1,12 @@
 """capture_node's outputs: the topics at their rates, the run log, the live view, diagnostics.
 
 A mixin of CaptureNode (ros/node.py): it reads the node's `run`, `cfg`, `pacer`, `commands`,
-`sensor`, `live`, `log` and its accounting (`_schedule`, `_wall`, `_transitions`, `_line_rate`),
-and is called with the run's lock held. Topic names are in tethernet_ros.interface (see
-docs/interface.md's generated tables); the messages are built in ros/messages.py, ros/bodies.py
-and ros/cdr.py.
+`sensor`, `live`, `log` and its accounting (`_schedule`, `_wall`, `_transitions`, `_line_rate`,
+`_markers_asleep`), and is called with the run's lock held. Topic names are in
+tethernet_ros.interface (see docs/interface.md's generated tables); the messages are built in
+ros/messages.py, ros/bodies.py and ros/cdr.py. While the net is asleep on the target
+(towing.net_model rigid) the markers and the live scene slow to node.asleep_markers_rate_hz,
+and go out at the instants it falls asleep and wakes.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from tethernet_ros.capture.run import DIVERGED
 from tethernet_ros.config import Config
 from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics.model import N_BLOCKS
+from tethernet_ros.physics.sleep import WAKE_CAUSES
 from tethernet_ros.ros import bodies
 from tethernet_ros.ros import messages as ros_messages
 
@@ -124,10 +127,32 @@ class Publishing:
         run = self.run
         return max(1, round(1.0 / (rate_hz * run.stride * run.solver.dt_s)))
 
-    def _publish_due(self, now: float, *, clock: bool = True) -> None:
-        """/clock and the messages whose rate says they are due, their build time accounted."""
+    def _sleep_turned(self) -> bool:
+        """The net has fallen asleep or woken since the markers last went out."""
+        return self.run.solver.asleep != self._markers_asleep
+
+    def _markers_due(self, now: float, force: bool) -> bool:
+        """The markers (and the live scene) at node.markers_rate_hz; while the net is asleep
+        (its nodes only ride the body) at node.asleep_markers_rate_hz (at most that; 0:
+        never); always at the instant it falls asleep or wakes, so the net a viewer keeps
+        until the next is never one it has left."""
+        n, asleep = self.cfg.node, self.run.solver.asleep
+        rate = min(n.asleep_markers_rate_hz, n.markers_rate_hz) if asleep else n.markers_rate_hz
+        if force or self._sleep_turned():
+            self._markers_asleep = asleep
+            if rate > 0:
+                self._schedule.sent('markers', rate, now)
+            return True
+        return rate > 0 and self._due('markers', rate, now, False)
+
+    def _publish_due(self, now: float, *, clock: bool = True, turn_only: bool = False) -> None:
+        """/clock and the messages whose rate says they are due (with `turn_only`, only the
+        markers of the net's falling asleep or waking), their build time accounted."""
         t0, sent = time.perf_counter(), self._wall['publishing'] + self._wall['logging']
-        self._publish_all(force=False, now=now, clock=clock)
+        if turn_only:
+            self._publish_markers(now, force=False)
+        else:
+            self._publish_all(force=False, now=now, clock=clock)
         self._wall['messages'] += time.perf_counter() - t0 - (
             self._wall['publishing'] + self._wall['logging'] - sent)
 
@@ -136,24 +161,11 @@ class Publishing:
         now = time.perf_counter() if now is None else now
         run, n = self.run, self.cfg.node
         s, t = run.solver, run.time_s
-        targeted = s.target is not None
         if clock:
             self._emit(self.pub_clock, ros_messages.clock(t))
-        if self._due('markers', n.markers_rate_hz, now, force):
-            markers = ros_messages.net_markers(
-                s.model, s.x, s.tension, s.boxes if targeted else None,
-                s.tstate if targeted else None, n.tension_scale_n)
-            line, tether = s.rig.line_points(s.x), s.rig.tether_ends(s.x)
-            markers += ros_messages.rig_markers(
-                n.tension_scale_n, line=line, line_tension_n=s.rig.line_tension_n,
-                tether=tether, tether_tension_n=s.rig.tether_tension_n,
-                chaser=s.rig.chaser if s.rig.tether is not None else None,
-                chaser_size_m=run.cfg.chaser.size_m)
-            self._emit_serialised(self.pub_markers, ros_messages.markers_message(markers, t),
-                                  ros_messages.MARKER_ARRAY)
             if self.live is not None:
-                self.live.publish(t, s.x, s.tension, s.tstate if targeted else None,
-                                  closing_line=line, lines=() if tether is None else (tether,))
+                self.live.set_time(t)
+        self._publish_markers(now, force)
         if self._due('blocks', n.blocks_rate_hz, now, force):
             blocks = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
             self._emit_serialised(self.pub_poses, blocks.poses, ros_messages.POSE_ARRAY)
@@ -174,6 +186,28 @@ class Publishing:
                 self.live.publish_metrics(t, values)
         if self._due('diagnostics', n.diagnostics_rate_hz, now, force):
             self._emit(self.pub_diag, self._diagnostics(t))
+
+    def _publish_markers(self, now: float, force: bool) -> None:
+        """The net's, the target's and the lines' markers and the live scene, if due."""
+        if not self._markers_due(now, force):
+            return
+        run, n = self.run, self.cfg.node
+        s, t = run.solver, run.time_s
+        targeted = s.target is not None
+        markers = ros_messages.net_markers(
+            s.model, s.x, s.tension, s.boxes if targeted else None,
+            s.tstate if targeted else None, n.tension_scale_n)
+        line, tether = s.rig.line_points(s.x), s.rig.tether_ends(s.x)
+        markers += ros_messages.rig_markers(
+            n.tension_scale_n, line=line, line_tension_n=s.rig.line_tension_n,
+            tether=tether, tether_tension_n=s.rig.tether_tension_n,
+            chaser=s.rig.chaser if s.rig.tether is not None else None,
+            chaser_size_m=run.cfg.chaser.size_m)
+        self._emit_serialised(self.pub_markers, ros_messages.markers_message(markers, t),
+                              ros_messages.MARKER_ARRAY)
+        if self.live is not None:
+            self.live.publish(t, s.x, s.tension, s.tstate if targeted else None,
+                              closing_line=line, lines=() if tether is None else (tether,))
 
     def _publish_odometry(self, publisher, state, params, t: float, frame: str):
         """One rigid body's odometry; its (frame, pose) for the live view's transforms."""
@@ -223,6 +257,17 @@ class Publishing:
         for data in self.sensor.due(t):
             self._emit_serialised(self.pub_sensor, data, ros_messages.ODOMETRY)
 
+    def _sleep_values(self) -> dict:
+        """The towing model in /diagnostics: net_model, net_asleep, net_asleep_share (of the
+        run's simulated time), net_sleeps and net_wakes_<cause> (physics/sleep.py's causes)."""
+        run = self.run
+        sleep, share = run.solver.net_sleep, run.sleep_outcome()
+        wakes = sleep.wakes if sleep is not None else dict.fromkeys(WAKE_CAUSES, 0)
+        return {'net_model': run.cfg.towing.net_model, 'net_asleep': run.solver.asleep,
+                'net_asleep_share': f"{share['net_asleep_share']:.4f}",
+                'net_sleeps': share['net_sleeps'],
+                **{f'net_wakes_{cause}': count for cause, count in wakes.items()}}
+
     def _diagnostics(self, t: float) -> DiagnosticArray:
         run, pacer = self.run, self.pacer
         s = run.solver
@@ -238,7 +283,7 @@ class Publishing:
                   'tick_budget_ms': f'{1e3 / self.cfg.node.step_rate_hz:.3f}',
                   'overruns': pacer.overruns, 'energy_j': f'{energy:.6g}',
                   'dt_s': f'{s.dt_s:.6g}', 'stable_dt_s': f'{s.stable.dt_s:.6g}',
-                  'elements': s.model.n_elements,
+                  'elements': s.model.n_elements, **self._sleep_values(),
                   TRANSITIONS: '; '.join(f'{at:.4f} {state}' for at, state in self._transitions),
                   **{f'wall_{part}_s': f'{spent:.6f}' for part, spent in self._wall.items()}}
         if run.error:

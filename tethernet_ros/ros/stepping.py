@@ -108,7 +108,8 @@ class Stepping:
         """Step control period by control period until `steps` steps or `periods` periods
         are taken, the wall clock passes `deadline`, the run stops, or (if `yielding`) a
         service waits for the lock. After each period the state is noted and, if `publish`,
-        the messages due go out (/clock with them if `clock`). Returns the steps taken and
+        the messages due go out (/clock with them if `clock`); without `publish`, only the
+        markers of an instant the net falls asleep or wakes at. Returns the steps taken and
         the wall time (s) spent stepping."""
         run, s = self.run, self.run.solver
         taken, done, stepping = 0, 0, 0.0
@@ -132,6 +133,8 @@ class Stepping:
             self._note_state()
             if publish:
                 self._publish_due(time.perf_counter(), clock=clock)
+            elif self._sleep_turned():  # the net fell asleep or woke: its markers now
+                self._publish_due(time.perf_counter(), turn_only=True)
         return taken, stepping
 
     def _end_if_over(self) -> None:
