@@ -1,16 +1,20 @@
 """capture_node in this process, not spun (its callbacks called as the executor calls them):
 parameter changes wait for the next tick; lockstep's `~/step` takes the commands already
-delivered through rclpy's internal take (ros/stepping.py)."""
+delivered through rclpy's internal take (ros/stepping.py); paced ticks publish the markers at
+the instants the net falls asleep and wakes."""
 import time
 
 import pytest
 import rclpy
+from mcap.reader import make_reader
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from tethernet_ros.interface import WINCH_TENSION, resolved
+from tethernet_ros.capture.run import CaptureRun
+from tethernet_ros.config import Config
+from tethernet_ros.interface import CLOCK, NET_MARKERS, WINCH_TENSION, resolved
 from tethernet_ros.ros.node import CaptureNode
 from tethernet_ros.ros.publishing import RELIABLE
 from tethernet_ros.ros.stepping import take_delivered
@@ -86,3 +90,56 @@ def test_lockstep_takes_delivered_commands_through_rclpy_take_message(node):
                 for topic, data in node._queued] == [(WINCH_TENSION, 7.0)]
     finally:
         sender.destroy_node()
+
+
+# the net asleep at every record instant the line has closed with it on the body: towing.*
+# at their limits (sleep_speed_mps 10, the largest allowed; hold 0), seed 0 falls asleep at
+# 5.66 s and the tension wakes it three times by 7 s (measured in-process)
+RESTLESS = {'towing.net_model': 'rigid', 'towing.sleep_speed_mps': 10.0,
+            'towing.sleep_hold_s': 0.0, 'detumble.enabled': False, 'solver.duration_s': 7.5}
+
+
+def _turns(cfg: Config) -> tuple[set[int], set[int]]:
+    """The record instants (ns) the net falls asleep or wakes in a run of cfg (CaptureRun
+    alone: the node's run without commands is the same run), and those it is asleep at."""
+    run = CaptureRun(cfg)
+    run.launch()
+    turns, asleep, was = set(), set(), False
+    while run.running:
+        run.advance(run.stride)
+        t_ns = int(round(run.time_s * 1e9))
+        if run.solver.asleep != was:
+            turns.add(t_ns)
+            was = run.solver.asleep
+        if was:
+            asleep.add(t_ns)
+    return turns, asleep
+
+
+def test_paced_ticks_publish_the_markers_at_each_turn_of_the_net(node):
+    """Paced, a tick steps several control periods and publishes at its end; the markers of
+    the net's falling asleep and waking go out at the record instant it turned, and with
+    node.asleep_markers_rate_hz 0 no other marker while it sleeps."""
+    node.set_parameters([Parameter(k, value=v) for k, v in RESTLESS.items()]
+                        + [Parameter('node.real_time_factor', value=100.0),
+                           Parameter('node.asleep_markers_rate_hz', value=0.0)])
+    node._tick()  # the node.* changes
+    assert node._on_reset(Trigger.Request(), Trigger.Response()).success
+    assert node._on_launch(Trigger.Request(), Trigger.Response()).success
+    while not node.run.finished:
+        node._tick()  # as fast as the loop calls it: up to MAX_TICK_SIM_S (0.1 s) a tick
+    node.close_log()
+    turns, asleep = _turns(node.run.cfg)
+    assert len(turns) >= 4  # asleep and awake at least twice each (measured: 7 turns)
+    stamps, ticks = [], set()  # the markers' and the ticks' (/clock, once a tick) times
+    for path in node.log.files:
+        with open(path, 'rb') as fh:
+            for _, c, m in make_reader(fh).iter_messages():
+                if c.topic == resolved(NET_MARKERS):
+                    stamps.append(m.log_time)
+                elif c.topic == CLOCK:
+                    ticks.add(m.log_time)
+    assert turns <= set(stamps)
+    assert turns - ticks  # some turned between two ticks' publications: marked all the same
+    # asleep, only at the sleep's instant, and at the run's end (everything goes out once)
+    assert {t for t in stamps if t in asleep} <= turns | {int(round(node.run.time_s * 1e9))}

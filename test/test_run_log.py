@@ -559,3 +559,31 @@ def test_the_post_capture_series_read_the_logged_shares_and_axial_rate(towed_log
                      (post.share_along_bridle_axis, 'momentum_along_bridle_axis'),
                      (post.axial_rate_deg_s, 'target_axial_rate_deg_s')):
         np.testing.assert_array_equal(got, metrics[key][closed])
+
+
+# -- the net asleep on the target ------------------------------------------------------------
+
+def test_a_simulated_bag_slows_the_markers_while_the_net_is_asleep(tmp_path):
+    """`simulate --mcap` with towing.net_model rigid logs the markers as the node publishes
+    them: every 3rd frame awake (30 Hz on 10 ms frames), every 50th asleep (2 Hz), and at
+    every frame the net fell asleep or woke at; its ~/metrics carry net_asleep and the share."""
+    bag = tmp_path / 'run'
+    # towing.* at their limits (sleep_speed_mps 10, hold 0): seed 0 falls asleep at 5.66 s
+    # and the tension wakes it three times by 7 s (measured in-process)
+    sets = ('solver.duration_s=7.5', 'towing.net_model=rigid', 'towing.sleep_speed_mps=10',
+            'towing.sleep_hold_s=0', 'detumble.enabled=false')
+    proc = _cli('simulate', '--mcap', str(bag), '--json', *(a for v in sets for a in ('--set', v)))
+    assert proc.returncode == 0, proc.stderr
+    outcome = json.loads(proc.stdout)['outcome']
+    topics = _read_all(_mcap(bag))
+    stamps, metrics = _metrics(topics)  # one row a frame (100 Hz on 10 ms frames)
+    frame = {round(t * 1e9): k for k, t in enumerate(stamps)}
+    asleep = metrics['net_asleep'] == 1.0
+    turns = {k for k in range(1, len(asleep)) if asleep[k] != asleep[k - 1]}
+    assert len(turns) == 2 * outcome['net_sleeps'] - (1 if asleep[-1] else 0) >= 4, turns
+    want = sorted(turns | {k for k in range(len(asleep)) if k % (50 if asleep[k] else 3) == 0})
+    got = [frame[round(m.markers[0].header.stamp.sec * 1e9 + m.markers[0].header.stamp.nanosec)]
+           for _, m in topics[MARKERS]]
+    assert got == want
+    # the share of the run asleep: frames asleep of all (the run's last frame the outcome's)
+    assert metrics['net_asleep_share'][-1] == pytest.approx(outcome['net_asleep_share'])
