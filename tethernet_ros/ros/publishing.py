@@ -147,10 +147,11 @@ class Publishing:
 
     def _publish_due(self, now: float, *, clock: bool = True, turn_only: bool = False) -> None:
         """/clock and the messages whose rate says they are due (with `turn_only`, only the
-        markers of the net's falling asleep or waking), their build time accounted."""
+        markers, if the net has just fallen asleep or woken), their build time accounted."""
         t0, sent = time.perf_counter(), self._wall['publishing'] + self._wall['logging']
         if turn_only:
-            self._publish_markers(now, force=False)
+            if self._sleep_turned():
+                self._publish_markers(now, force=False)
         else:
             self._publish_all(force=False, now=now, clock=clock)
         self._wall['messages'] += time.perf_counter() - t0 - (

@@ -133,7 +133,7 @@ class Stepping:
             self._note_state()
             if publish:
                 self._publish_due(time.perf_counter(), clock=clock)
-            elif self._sleep_turned():  # the net fell asleep or woke: its markers now
+            else:  # if the net fell asleep or woke, its markers now
                 self._publish_due(time.perf_counter(), turn_only=True)
         return taken, stepping
 
