@@ -223,12 +223,14 @@ def _every(run: Run, rate_hz: float) -> int:
 def test_the_run_fell_asleep_and_was_woken_by_the_command(rigid):
     windows = _windows(rigid)
     states = [asleep for asleep, _, _ in windows]
-    # awake to the sleep, asleep to the command, awake again (to the window's end, 1.04 s)
-    assert states == [False, True, False], windows
-    (_, _, _), (_, slept, woke), *_ = windows
+    # awake to the sleep, asleep to the command, awake again: the woken net is judged anew
+    # (towing.sleep_hold_s, 0.5 s, after the wake at the earliest), and asleep again
+    assert states == [False, True, False, True], windows
+    (_, _, _), (_, slept, woke), (_, again, awake_to), _ = windows
     assert woke + 1 == rigid.wake_p
-    # seed 0 falls asleep at 20.05 s (in-process, measured): the node's run is the same run
-    assert rigid.period_ns[slept] * 1e-9 == pytest.approx(20.05, abs=0.01)
+    assert (rigid.period_ns[awake_to + 1] - rigid.period_ns[again]) * 1e-9 >= 0.5 - 1e-6
+    # seed 0 falls asleep at 18.68 s (in-process, measured): the node's run is the same run
+    assert rigid.period_ns[slept] * 1e-9 == pytest.approx(18.68, abs=0.01)
     assert rigid.wake_p - slept > 2 * _every(rigid, ASLEEP_HZ)  # room for asleep slots
 
 

@@ -93,10 +93,10 @@ def test_lockstep_takes_delivered_commands_through_rclpy_take_message(node):
 
 
 # the net asleep at every record instant the line has closed with it on the body: towing.*
-# at their limits (sleep_speed_mps 10, the largest allowed; hold 0), seed 0 falls asleep at
-# 5.66 s and the tension wakes it three times by 7 s (measured in-process)
+# at their limits (sleep_speed_mps 10, the largest allowed; hold 0.01 s, the least), seed 0
+# falls asleep at 5.67 s and the tension wakes it twice by 6.3 s (measured in-process)
 RESTLESS = {'towing.net_model': 'rigid', 'towing.sleep_speed_mps': 10.0,
-            'towing.sleep_hold_s': 0.0, 'detumble.enabled': False, 'solver.duration_s': 7.5}
+            'towing.sleep_hold_s': 0.01, 'detumble.enabled': False, 'solver.duration_s': 7.5}
 
 
 def _turns(cfg: Config) -> tuple[set[int], set[int]]:
@@ -130,7 +130,7 @@ def test_paced_ticks_publish_the_markers_at_each_turn_of_the_net(node):
         node._tick()  # as fast as the loop calls it: up to MAX_TICK_SIM_S (0.1 s) a tick
     node.close_log()
     turns, asleep = _turns(node.run.cfg)
-    assert len(turns) >= 4  # asleep and awake at least twice each (measured: 7 turns)
+    assert len(turns) >= 4  # asleep and awake at least twice each (measured: 5 turns)
     stamps, ticks = [], set()  # the markers' and the ticks' (/clock, once a tick) times
     for path in node.log.files:
         with open(path, 'rb') as fh:

@@ -515,7 +515,8 @@ def test_the_outcome_and_the_bag_carry_the_shares_over_time_and_the_axial_rate(t
         shares['along_bridle_axis']) >= 4
     topics = _read_all(_mcap(bag))
     stamps, metrics = _metrics(topics)
-    assert tuple(topics[METRICS][0][1].name[-3:]) == REACH
+    logged = tuple(topics[METRICS][0][1].name)
+    assert logged[logged.index(REACH[0]):][:3] == REACH  # in that order
     before = stamps < outcome['closed_s'] - 1e-6
     assert before.any() and all((metrics[k][before] == -1.0).all() for k in REACH)
     assert all((metrics[k][~before] >= 0.0).all() for k in REACH)
@@ -568,10 +569,10 @@ def test_a_simulated_bag_slows_the_markers_while_the_net_is_asleep(tmp_path):
     them: every 3rd frame awake (30 Hz on 10 ms frames), every 50th asleep (2 Hz), and at
     every frame the net fell asleep or woke at; its ~/metrics carry net_asleep and the share."""
     bag = tmp_path / 'run'
-    # towing.* at their limits (sleep_speed_mps 10, hold 0): seed 0 falls asleep at 5.66 s
-    # and the tension wakes it three times by 7 s (measured in-process)
+    # towing.* at their limits (sleep_speed_mps 10, hold 0.01 s): seed 0 falls asleep at
+    # 5.67 s and the tension wakes it twice by 6.3 s (measured in-process)
     sets = ('solver.duration_s=7.5', 'towing.net_model=rigid', 'towing.sleep_speed_mps=10',
-            'towing.sleep_hold_s=0', 'detumble.enabled=false')
+            'towing.sleep_hold_s=0.01', 'detumble.enabled=false')
     proc = _cli('simulate', '--mcap', str(bag), '--json', *(a for v in sets for a in ('--set', v)))
     assert proc.returncode == 0, proc.stderr
     outcome = json.loads(proc.stdout)['outcome']
