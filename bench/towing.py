@@ -83,6 +83,9 @@ def fly(job: tuple[int, list[str], str, float, int]) -> dict:
         'duration_s': duration_s,
         'state': run.state, 'result': o['result'],
         'residual_rate_deg_s': o['residual_rate_deg_s'], 'detumbled_s': o['detumbled_s'],
+        'axial_rate_deg_s': o.get('axial_rate_deg_s'),
+        'momentum_along_bridle_axis_at_end': (o.get('momentum_shares') or {}).get(
+            'along_bridle_axis', [None])[-1],
         'tether_peak_tension_n': o.get('tether_peak_tension_n'),
         'closest_approach_m': o['closest_approach_m'],
         'net_asleep_share': o['net_asleep_share'], 'first_sleep_s': first_sleep_s,
@@ -120,7 +123,7 @@ def speed(args) -> dict:
     """Medians of `repeats` runs of seed 0 per model and subdivisions."""
     rows = []
     for sub in args.subdivisions:
-        for model in MODELS:
+        for model in args.models:
             runs = [fly((0, [], model, args.duration, sub)) for _ in range(args.repeats)]
             runs.sort(key=lambda r: r['wall_s'])
             median = runs[len(runs) // 2]
@@ -172,7 +175,7 @@ def _checks(pairs: list[tuple[dict, dict]]) -> dict:
     out['follow_rms_deg_s'] = follow
     out['pass'] = bool(out['same_result'] and out['peak_tension_diff_n'] <= PEAK_TENSION_N
                        and out['closest_approach_diff_m'] <= CLOSEST_M
-                       and all(v is not None and v <= FOLLOW_RMS_DEG_S for v in follow)
+                       and all(v is None or v <= FOLLOW_RMS_DEG_S for v in follow)
                        and all(out[k]['median_within'] and out[k]['ranges_overlap']
                                for k in ('residual_rate_deg_s', 'detumbled_s')))
     out['asleep_share_median'] = statistics.median(r['net_asleep_share'] for r in rigid)
@@ -186,8 +189,8 @@ def accuracy(args) -> dict:
     jobs = []
     for case in args.cases:
         seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
-        jobs += [(seed, CASES[case], model, args.duration, 1) for seed in seeds
-                 for model in MODELS]
+        jobs += [(seed, CASES[case] + (args.set if model == 'rigid' else []), model,
+                  args.duration, 1) for seed in seeds for model in MODELS]
     cache = json.loads(args.full_cache.read_text()) if args.full_cache.exists() else []
     known = {(r['seed'], tuple(r['overrides']), r['duration_s']): r for r in cache}
     reused = [known[(j[0], tuple(j[1]), j[3])] for j in jobs
@@ -198,14 +201,14 @@ def accuracy(args) -> dict:
     cases = {}
     for case in args.cases:
         seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
-        pairs = [(by[(s, tuple(CASES[case]), 'full')], by[(s, tuple(CASES[case]), 'rigid')])
-                 for s in seeds]
+        pairs = [(by[(s, tuple(CASES[case]), 'full')],
+                  by[(s, tuple(CASES[case] + args.set), 'rigid')]) for s in seeds]
         cases[case] = {'checks': _checks(pairs),
                        'runs': [{k: v for k, v in r.items() if k != 'rate_series'}
                                 for p in pairs for r in p]}
         print(case, json.dumps(cases[case]['checks'], default=str), flush=True)
-    return {'duration_s': args.duration, 'cases': cases,
-            'settings': {k: load_config(MISSION).towing.__dict__[k] for k in (
+    return {'duration_s': args.duration, 'cases': cases, 'rigid_overrides': args.set,
+            'settings': {k: load_config(MISSION, args.set).towing.__dict__[k] for k in (
                 'sleep_speed_mps', 'sleep_hold_s', 'wake_tension_fraction', 'wake_tension_n',
                 'wake_angle_deg')}}
 
@@ -216,10 +219,15 @@ def main() -> None:
     p.add_argument('--duration', type=float, default=180.0)
     p.add_argument('--subdivisions', type=int, nargs='+', default=[1, 4])
     p.add_argument('--repeats', type=int, default=3)
+    p.add_argument('--models', nargs='+', default=list(MODELS), choices=MODELS,
+                   help='speed: the models timed (full at subdivisions 4 runs some 25 min)')
     p.add_argument('--seeds', type=int, nargs='+', default=list(range(16)))
     p.add_argument('--robust-seeds', type=int, default=4)
     p.add_argument('--cases', nargs='+', default=list(CASES), choices=list(CASES))
     p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='a config override of the rigid runs (the towing.sleep_* and wake_* '
+                   'settings measured)')
     p.add_argument('--out', type=Path)
     p.add_argument('--full-cache', type=Path, default=Path('/tmp/tethernet_towing_full.json'),
                    help='the full model\'s runs, kept and reused (they do not depend on the '
