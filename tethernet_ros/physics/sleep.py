@@ -203,13 +203,12 @@ class NetSleep:
     towing.wake_angle_deg from its direction at sleep (judged above wake_tension_n), or on
     `wake()`."""
 
-    def __init__(self, towing, bridle: np.ndarray):
+    def __init__(self, towing):
         self.speed_mps = towing.sleep_speed_mps
         self.hold_s = towing.sleep_hold_s
         self.tension_fraction = towing.wake_tension_fraction
         self.tension_n = towing.wake_tension_n
         self.cos_angle = math.cos(math.radians(towing.wake_angle_deg))
-        self.bridle = bridle
         self.composite: Composite | None = None
         self._judged: tuple[float, np.ndarray] | None = None  # last judged instant, nodes
         self.proof_n = 0.0  # the largest tension the awake net has carried since closing
