@@ -36,7 +36,9 @@ from conftest import CONFIG_DIR
 from ros_harness import NODE_START_S, Client, NodeProcess, diagnostic_values, fresh_domain_id
 
 MISSION = CONFIG_DIR / 'default.yaml'
-STEP_PERIODS = 100  # control periods a ~/step: 1.04 s; not a multiple of the asleep slots' 48
+STEP_PERIODS = 10  # control periods a ~/step: within the publishers' history (depth 10), so
+# a loaded reader misses none of a step's messages; not a divisor of the asleep slots' 48
+WINDOW_STEPS = 10  # the steps asleep before the command, and after it: 1.04 s each
 MARKERS_HZ, ASLEEP_HZ = 30.0, 2.0  # node.markers_rate_hz, node.asleep_markers_rate_hz defaults
 OVERRIDES = ('node.lockstep:=true', 'towing.net_model:=rigid', 'detumble.enabled:=false',
              'solver.duration_s:=30.0', f'node.step_periods:={STEP_PERIODS}',
@@ -150,7 +152,8 @@ def rigid() -> Run:
         index = last.name.index('net_asleep')
         while last.position[index] != 1.0:  # asleep at the last period of a step
             last = _step(client, metrics)
-        last = _step(client, metrics)  # a step further, asleep (alone it wakes at 23.46 s)
+        for _ in range(WINDOW_STEPS):  # further, asleep
+            last = _step(client, metrics)
         wake_ns = _ns(last.header.stamp)
         n = len(diag.messages)
         out.diag['asleep'] = _diagnostic_after(diag, n, lambda v: abs(
@@ -161,9 +164,15 @@ def rigid() -> Run:
         out.answers['awake'] = wake()
         n = len(diag.messages)
         out.diag['refused'] = _diagnostic_after(diag, n + 1)  # sent after the refusal
-        end_ns = _ns(_step(client, metrics).header.stamp)  # the window compared ends here
-        _step(client, metrics)  # a marker after the window's end: all before it arrived
-        markers.wait_for(lambda m: any(_ns(a.markers[0].header.stamp) > end_ns for a in m))
+        for _ in range(WINDOW_STEPS):
+            last = _step(client, metrics)
+        end_ns = _ns(last.header.stamp)  # the window compared ends here
+        # a marker after the window's end (asleep, the next slot may be 48 periods on): all
+        # the markers before it have arrived
+        after = lambda m: any(_ns(a.markers[0].header.stamp) > end_ns for a in m)  # noqa: E731
+        while not after(list(markers.messages)):
+            _step(client, metrics)
+        markers.wait_for(after)
         assert client.set_parameter('towing.net_model', 'full').successful
         assert client.call(Trigger, resolved(RESET)).success  # the rigid run's bag closes
         out.answers['full'] = wake()
