@@ -21,7 +21,7 @@ from tethernet_ros.config import Config, dump_params_file
 from tethernet_ros.errors import TethernetError
 from tethernet_ros.rehearsal import ros_env
 
-START_TIMEOUT_S = 300.0  # a first start compiles the numba kernels (over 120 s on a loaded 2-core machine)
+START_TIMEOUT_S = 300.0  # a first start compiles the kernels (over 120 s on 2 loaded cores)
 
 
 class MissionError(TethernetError):
