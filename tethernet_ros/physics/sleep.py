@@ -240,15 +240,20 @@ class NetSleep:
             return 'direction'
         return None
 
-    def quiet(self, time_s: float, nodes_body: np.ndarray, touching: bool,
+    def judging(self, time_s: float) -> bool:
+        """A hold has passed since the last judged instant (or none was judged yet)."""
+        return self._judged is None or time_s - self._judged[0] >= self.hold_s - 1e-9
+
+    def quiet(self, time_s: float, nodes_body: np.ndarray | None, touching: bool,
               tension_n: float) -> bool:
-        """Note one awake record instant (`nodes_body`: the nodes in the target's frame);
+        """Note one awake record instant (`nodes_body`: the nodes in the target's frame, read
+        only when `judging`, else None);
         True when the net may fall asleep now: a hold has passed since the last judged
         instant, over which the nodes' median displacement on the body, per second, stayed
         below sleep_speed_mps (a mean over the hold: the instants' speeds jitter with the
         contact impulses), the net touching the body within it."""
         self.proof_n = max(self.proof_n, tension_n)
-        if self._judged is not None and time_s - self._judged[0] < self.hold_s - 1e-9:
+        if not self.judging(time_s):
             return False
         last, self._judged = self._judged, (time_s, nodes_body.copy())
         if last is None or not touching:

@@ -208,8 +208,8 @@ class Solver:
             if cause is not None:
                 self.wake_net(cause)
             return
-        nodes_body = (self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
-            self.tstate[6:10]))
+        nodes_body = ((self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
+            self.tstate[6:10])) if sleep.judging(self.time_s) else None)  # once a hold
         if sleep.quiet(self.time_s, nodes_body, self._touching(sleep.hold_s),
                        rig.tether_tension_n):
             composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
