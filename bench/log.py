@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 
-from tethernet_ros.capture.simulation import simulate
+from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
 from tethernet_ros.logs.reader import BLOCK_POSES, BLOCK_STATE, DIAGNOSTICS, MARKERS, METRICS, load
 from tethernet_ros.logs.replay import replay
@@ -32,7 +32,7 @@ from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver
 from tethernet_ros.plots.from_log import plot_log
 from tethernet_ros.ros import messages as ros_messages
-from tethernet_ros.ros.export import write_run
+from tethernet_ros.ros.export import simulate_logged
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / 'config' / 'default.yaml'
@@ -93,8 +93,7 @@ def replay_row(tmp: Path) -> dict:
     """The default mission's log read, replayed to .rrd and plotted; the read beside the
     same topics decoded by mcap-ros2-support's generic decoder (what the reader used before
     logs/decode.py), in the same run."""
-    result = simulate(load_config(MISSION))
-    log = write_run(result, tmp / 'mission.mcap')
+    result, log = simulate_logged(CaptureRun(load_config(MISSION)), tmp / 'mission.mcap')
     t0 = time.perf_counter()
     data = load(log.path)
     t1 = time.perf_counter()

@@ -133,11 +133,11 @@ def _bits(value):
 # -- the state topics in a simulated run's bag ------------------------------------------------
 
 def test_a_simulated_bag_carries_the_state_topics_as_the_node_publishes_them(tmp_path):
-    from tethernet_ros.capture.simulation import simulate
+    from tethernet_ros.capture.run import CaptureRun
     from tethernet_ros.config import load_config
-    from tethernet_ros.ros.export import write_run
-    result = simulate(load_config(MISSION, ['solver.duration_s=6.5']))
-    write_run(result, tmp_path / 'run')
+    from tethernet_ros.ros.export import simulate_logged
+    result, _ = simulate_logged(CaptureRun(load_config(MISSION, ['solver.duration_s=6.5'])),
+                                tmp_path / 'run')
     with open(tmp_path / 'run' / 'run_0.mcap', 'rb') as fh:  # mcap-ros2-support, no rclpy
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         state = {}

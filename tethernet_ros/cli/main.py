@@ -30,6 +30,10 @@ from tethernet_ros.reference import PAPER_BASELINE
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 DEFAULT_PORT = 9876
+# `simulate --out`: the frames a run keeps for its figures (simulate_run's keep): the first
+# 1024 (10.6 s at the default record interval: the deployment, the wrap, the closing) each,
+# then 1024 evenly thinned; some 31 MB at subdivisions 1 (241 nodes, 440 elements)
+FIGURE_FRAMES = 2048
 SCHEDULER = re.compile(r'^((tcp|tls|ws|wss|ucx)://)?[^\s/:]+:\d{1,5}$')
 
 
@@ -56,12 +60,16 @@ def _parser() -> argparse.ArgumentParser:
                      help='override a config key, e.g. --set launch.speed_mps=20 (repeatable)')
     sim.add_argument('--ensemble', type=int, help='number of seeded runs (run.ensemble)')
     sim.add_argument('--seed', type=int, help='base seed (run.seed)')
-    sim.add_argument('--out', type=Path, help='write CSV time series and PNG panels here')
+    sim.add_argument('--out', type=Path,
+                     help='write CSV time series (every record instant, as the run goes) and '
+                     f'PNG figures here; the figures draw at most {FIGURE_FRAMES + 1} frames '
+                     f'(every one of the first {FIGURE_FRAMES // 2}, then evenly thinned, and '
+                     'the last), so a long run keeps its memory flat (docs/logs.md, "Plots")')
     sim.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     sim.add_argument('--mcap', type=Path, metavar='BAG_DIR',
-                     help='also log the run as a rosbag2 bag: the directory to create '
-                     '(BAG_DIR/BAG_DIR_0.mcap, split into BAG_DIR_1.mcap, ... by '
-                     'log.max_bag_duration_s or log.max_bag_size_mb, + metadata.yaml)')
+                     help='also log the run as a rosbag2 bag, written as the run goes: the '
+                     'directory to create (BAG_DIR/BAG_DIR_0.mcap, split into BAG_DIR_1.mcap, '
+                     '... by log.max_bag_duration_s or log.max_bag_size_mb, + metadata.yaml)')
     sim.add_argument('--from-log', type=Path, metavar='LOG',
                      help='re-simulate the run recorded in this log (bag directory or .mcap; '
                      'its config and seed)')
@@ -204,39 +212,53 @@ def cmd_simulate(args) -> int:
 
 
 def _simulate(args, cfg) -> int:
-    from tethernet_ros.capture.simulation import ensemble_seeds, simulate
+    from tethernet_ros.capture.run import CaptureRun
+    from tethernet_ros.capture.simulation import ensemble_seeds, simulate_run
     from tethernet_ros.capture.statistics import ensemble_summary
+    from tethernet_ros.capture.timeseries import TimeseriesCsv
     n = cfg.run.ensemble
     if args.mcap is not None and n > 1:
         raise ConfigError(f'--mcap logs one run: run.ensemble = {n}, use --ensemble 1')
     seeds = [cfg.run.seed] if n == 1 else ensemble_seeds(cfg.run.seed, n)
     from tethernet_ros.physics import kernels
     kernels.warm_up()  # compile or load the kernels before the clock starts
-    results = []
+    keep = FIGURE_FRAMES if args.out is not None else 0  # the figures' frames, or the last
+    results, log = [], None
     with tqdm(total=n * cfg.solver.duration_s, delay=1.0, file=sys.stderr, desc='simulate',
               leave=False, bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} '
-              'sim-s [{elapsed}<{remaining}]') as bar:
+              'sim-s{postfix} [{elapsed}<{remaining}]') as bar:
+        def progress(sim_s: float) -> None:  # the last record instant may pass duration_s
+            bar.update(min(sim_s, bar.total - bar.n))
         for seed in seeds:
-            results.append(simulate(cfg, seed=seed, progress=bar.update))
-    summaries = [r.summary() for r in results]
-    summary = summaries[0] if n == 1 else ensemble_summary(summaries)
-    if args.out is not None:
-        from tethernet_ros.capture.timeseries import write_csv
-        from tethernet_ros.plots.figures import (
-            capture_sequence,
-            capture_snapshots,
-            deployment_panels,
-        )
-        for res in results:
-            write_csv(res, args.out / f'timeseries_seed{res.seed}.csv')
-        deployment_panels(results, args.out / 'fig15_deployment.png')
-        capture_snapshots(results[0], args.out / 'fig14_snapshots.png')
-        if results[0].outcome:
-            capture_sequence(results[0], args.out / 'fig1_sequence.png')
-        (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
-    if args.mcap is not None:
-        from tethernet_ros.ros.export import write_run
-        log = write_run(results[0], args.mcap)
+            run = CaptureRun(cfg, seed=seed)
+            tables = [] if args.out is None else [
+                TimeseriesCsv(args.out / f'timeseries_seed{run.seed}.csv', run.model)]
+            try:
+                if args.mcap is not None:
+                    from tethernet_ros.ros.export import simulate_logged
+                    result, log = simulate_logged(run, args.mcap, progress=progress,
+                                                  keep=keep, on_block=tables)
+                else:
+                    result = simulate_run(run, progress=progress, keep=keep, on_block=tables)
+            finally:
+                for table in tables:
+                    table.close()
+            results.append(result)
+        summaries = [r.summary() for r in results]
+        summary = summaries[0] if n == 1 else ensemble_summary(summaries)
+        if args.out is not None:
+            bar.set_postfix_str('figures')
+            from tethernet_ros.plots.figures import (
+                capture_sequence,
+                capture_snapshots,
+                deployment_panels,
+            )
+            deployment_panels(results, args.out / 'fig15_deployment.png')
+            capture_snapshots(results[0], args.out / 'fig14_snapshots.png')
+            if results[0].outcome:
+                capture_sequence(results[0], args.out / 'fig1_sequence.png')
+            (args.out / 'summary.json').write_text(json.dumps(summary, indent=2))
+    if log is not None:
         summary['mcap'] = {'path': str(log.path), 'files': len(log.files),
                            'messages': sum(log.counts.values()),
                            'bytes_per_sim_s': sum(f.stat().st_size for f in log.files)

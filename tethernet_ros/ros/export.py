@@ -1,142 +1,201 @@
-"""`tethernet simulate --mcap`: a finished run written as the node would have logged it.
+"""`tethernet simulate --mcap`: a run logged as the node would have logged it, as it runs.
 
 The same topics, types and rates as capture_node (node.* rates, on simulated time), through
 the same RunLog and message builders, and the same `~/metrics` values (outcome.metric_values
-on each recorded frame), so a replay treats both alike. The lines' rates in the state
-topics are taken between recorded frames.
+at each record instant), so a replay treats both alike. Each record instant is written one
+instant later (the lines' rates in the state topics are taken between the record instants
+either side of it), so the bag grows, and splits, as the run goes; nothing is kept per
+instant.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 from rclpy.serialization import serialize_message
 
 from tethernet_ros import interface as names
 from tethernet_ros.capture.outcome import metric_values
-from tethernet_ros.capture.simulation import RunResult
+from tethernet_ros.capture.run import CaptureRun
+from tethernet_ros.capture.simulation import (
+    Frame,
+    Progress,
+    RunResult,
+    rig_geometry,
+    simulate_run,
+)
 from tethernet_ros.logs.writer import RunLog
 from tethernet_ros.physics.rigging import Rigging
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros import bodies
 from tethernet_ros.ros import messages as ros_messages
 
-
-def write_run(result: RunResult, path: Path) -> RunLog:
-    """Write `result` as the node would have logged it, to the bag `path`."""
-    cfg, m = result.config, result.model
-    n = cfg.node
-    every = {name: max(1, int(round(1.0 / (rate * cfg.solver.record_interval_s))))
-             for name, rate in (('markers', n.markers_rate_hz), ('blocks', n.blocks_rate_hz),
-                                ('metrics', n.metrics_rate_hz), ('state', n.state_rate_hz),
-                                ('diagnostics', n.diagnostics_rate_hz))}
-    odom_topics = [names.resolved(names.BLOCK_ODOM, k) for k in range(1, 11)]
-    metrics = _frame_metrics(result)
-    state = _frame_state(result)
-    rig_markers = _frame_rig_markers(result)
-    with RunLog(path, cfg, source='tethernet simulate', chunk_bytes=cfg.log.chunk_kib * 1024,
-                flush_s=cfg.log.flush_s) as log:
-        def emit(topic: str, msg, t: float, type_name: str | None = None) -> None:
-            """Log a message, or its serialised bytes of type `type_name`."""
-            data = msg if type_name is not None else serialize_message(msg)
-            log.write(names.resolved(topic), type_name or ros_messages.type_name(msg), data,
-                      int(round(t * 1e9)))
-
-        boxes = result.target_boxes
-        for k, t in enumerate(result.time_s):
-            x, v, tension = result.positions[k], result.velocities[k], result.tension[k]
-            tstate = result.target_states[k] if result.target_states is not None else None
-            emit(names.CLOCK, ros_messages.clock(t), t)
-            if k % every['markers'] == 0:
-                markers = ros_messages.net_markers(m, x, tension, boxes, tstate,
-                                                   n.tension_scale_n) + rig_markers(k)
-                emit(names.NET_MARKERS, ros_messages.markers_message(markers, t), t,
-                     ros_messages.MARKER_ARRAY)
-            if k % every['blocks'] == 0:
-                blocks = ros_messages.block_messages(m, x, v, tension, t)
-                emit(names.BLOCK_POSES, blocks.poses, t, ros_messages.POSE_ARRAY)
-                for topic, odom in zip(odom_topics, blocks.odometry):
-                    emit(topic, odom, t, ros_messages.ODOMETRY)
-                emit(names.BLOCK_STATE, blocks.state, t, ros_messages.JOINT_STATE)
-            if k % every['state'] == 0:
-                for topic, type_name, data in state(k):
-                    emit(topic, data, t, type_name)
-            if k % every['metrics'] == 0:
-                emit(names.METRICS, ros_messages.metrics(metrics(k), t), t)
-            if k % every['diagnostics'] == 0:
-                emit(names.DIAGNOSTICS, ros_messages.diagnostics(
-                    b'\x00', 'replayed from tethernet simulate',
-                    {'energy_j': f"{result.energy['total_j'][k]:.6g}",
-                     'dt_s': f'{result.dt_s:.6g}', 'stable_dt_s': f'{result.stable_dt_s:.6g}'},
-                    t), t)
-        log.close(result.summary())
-    return log
+RATE_KEYS = ('tether_paid_out_m', 'closing_rest_length_m')  # the lines' rates are of these
 
 
-def _frame_metrics(result: RunResult):
-    """K -> the `~/metrics` values of recorded frame k, as CaptureRun gave them then."""
-    target = build_target(result.config) if result.outcome is not None else None
-    wrap = (result.outcome or {}).get('wrap_time_s')
-    last = len(result.time_s) - 1
+def simulate_logged(run: CaptureRun, bag: Path, *, progress: Progress | None = None,
+                    keep: int | None = None, on_block=()) -> tuple[RunResult, RunLog]:
+    """`simulate_run(run)` logged to the new bag directory `bag` as it runs. On a divergence
+    (or any other exception) the bag is closed with what was logged and the run's state as
+    its result, as the node closes its log, and the exception raised."""
+    export = RunExport(bag, run)
+    try:
+        result = simulate_run(run, progress=progress, keep=keep, on_frame=[export],
+                              on_block=on_block)
+    except BaseException:
+        export.close({'state': run.state, 'sim_time_s': run.time_s, 'error': run.error,
+                      'outcome': run.outcome()})
+        raise
+    export.close(result.summary())
+    return result, export.log
 
-    def at(k: int) -> dict:
-        targeted = target is not None
-        return metric_values(result.model, target, result.positions[k],
-                             result.target_states[k] if targeted else None,
-                             result.events_history[k] if targeted else None,
-                             time_s=float(result.time_s[k]), wrap_time_s=wrap,
-                             finished=k == last,
-                             rig=result.rig_history[k] if result.rig_history else None)
-    return at
 
+class RunExport:
+    """The bag of `run` at `bag`, fed every frame at its instant (`simulate_run`'s
+    on_frame), then `close(result)`."""
 
-def _frame_rig_markers(result: RunResult):
-    """Frame index k -> the closing line and tether markers of recorded frame k (none without)."""
-    cfg = result.config
+    def __init__(self, bag: Path, run: CaptureRun):
+        self.run = run
+        cfg, self.model = run.cfg, run.model
+        n = cfg.node
+        self.every = {name: max(1, int(round(1.0 / (rate * cfg.solver.record_interval_s))))
+                      for name, rate in (('markers', n.markers_rate_hz),
+                                         ('blocks', n.blocks_rate_hz),
+                                         ('metrics', n.metrics_rate_hz),
+                                         ('state', n.state_rate_hz),
+                                         ('diagnostics', n.diagnostics_rate_hz))}
+        self._odom_topics = [names.resolved(names.BLOCK_ODOM, k) for k in range(1, 11)]
+        self._target = build_target(cfg) if run.target is not None else None
+        self._parts = Rigging(cfg, run.model)
+        self._boxes = run.solver.boxes if run.target is not None else None
+        self._previous: tuple[float, list[float]] | None = None  # time, RATE_KEYS values
+        self._pending: tuple[Frame, list, list[float]] | None = None  # messages, values
+        self.log = RunLog(bag, cfg, source='tethernet simulate',
+                          chunk_bytes=cfg.log.chunk_kib * 1024, flush_s=cfg.log.flush_s)
 
-    def at(k: int) -> list:
-        if result.rig_history is None:
+    def __call__(self, frame: Frame) -> None:
+        """Record instant `frame`, at its instant; the one before it goes to the bag."""
+        values = [frame.rig.get(key, float('nan')) if frame.rig is not None else float('nan')
+                  for key in RATE_KEYS]
+        if self._pending is not None:
+            self._emit(frame.time_s, values)
+        self._pending = (frame, self._messages(frame), values)
+
+    def close(self, result: dict | None = None) -> None:
+        """The last record instant to the bag, then `result` and the bag closed."""
+        if self._pending is not None:
+            self._emit(None, None)
+        self.log.close(result)
+
+    def _emit(self, next_s: float | None, next_values: list[float] | None) -> None:
+        """Write the pending instant, its lines' rates from its neighbours (`next_s` and
+        `next_values`: the instant after it, None at the end)."""
+        frame, messages, values = self._pending
+        t, previous = frame.time_s, self._previous
+        rates = [_rate(None if previous is None else (previous[0], previous[1][i]),
+                       (t, values[i]), None if next_s is None else (next_s, next_values[i]))
+                 for i in range(len(RATE_KEYS))]
+        for topic, type_name, data in messages:
+            if callable(data):
+                data = data(rates)
+            self.log.write(names.resolved(topic), type_name, data, int(round(t * 1e9)))
+        self._previous, self._pending = (t, values), None
+
+    def _messages(self, f: Frame) -> list[tuple[str, str, bytes]]:
+        """The topics of record instant f, in the node's order; [(topic, type name, serialised
+        or a function of the lines' rates)]."""
+        k, t, n, every = f.k, f.time_s, self.run.cfg.node, self.every
+        out = [(names.CLOCK, *_serialised(ros_messages.clock(t)))]
+        if k % every['markers'] == 0:
+            markers = ros_messages.net_markers(self.model, f.x, f.tension, self._boxes, f.tstate,
+                                               n.tension_scale_n) + self._rig_markers(f)
+            out.append((names.NET_MARKERS, ros_messages.MARKER_ARRAY,
+                        ros_messages.markers_message(markers, t)))
+        if k % every['blocks'] == 0:
+            blocks = ros_messages.block_messages(self.model, f.x, f.v, f.tension, t)
+            out.append((names.BLOCK_POSES, ros_messages.POSE_ARRAY, blocks.poses))
+            out += [(topic, ros_messages.ODOMETRY, odom)
+                    for topic, odom in zip(self._odom_topics, blocks.odometry)]
+            out.append((names.BLOCK_STATE, ros_messages.JOINT_STATE, blocks.state))
+        if k % every['state'] == 0:
+            out += self._state(f)
+        if k % every['metrics'] == 0:
+            out.append((names.METRICS, *_serialised(ros_messages.metrics(self._metrics(f), t))))
+        if k % every['diagnostics'] == 0:
+            s = self.run.solver
+            out.append((names.DIAGNOSTICS, *_serialised(ros_messages.diagnostics(
+                b'\x00', 'replayed from tethernet simulate',
+                {'energy_j': f"{f.energy['total_j']:.6g}", 'dt_s': f'{s.dt_s:.6g}',
+                 'stable_dt_s': f'{s.stable.dt_s:.6g}'}, t))))
+        return out
+
+    def _metrics(self, f: Frame) -> dict[str, float]:
+        """The `~/metrics` values of record instant f, as CaptureRun gives them then."""
+        run = self.run
+        return metric_values(self.model, self._target, f.x, f.tstate, f.events, time_s=f.time_s,
+                             wrap_time_s=run.wrap_time_s, finished=f.k == run.n_frames - 1,
+                             rig=f.rig)
+
+    def _rig_markers(self, f: Frame) -> list:
+        """The closing line and tether markers of record instant f (none without)."""
+        if f.rig is None:
             return []
-        rig = result.rig_history[k]
-        line, tether = result.rig_geometry(k)
+        line, tether = rig_geometry(self._parts, f.x, f.chaser)
         return ros_messages.rig_markers(
-            cfg.node.tension_scale_n, line=line,
-            line_tension_n=rig.get('closing_tension_n', 0.0), tether=tether,
-            tether_tension_n=rig.get('tether_tension_n', 0.0),
-            chaser=result.chaser_states[k] if tether is not None else None,
-            chaser_size_m=cfg.chaser.size_m)
-    return at
+            self.run.cfg.node.tension_scale_n, line=line,
+            line_tension_n=f.rig.get('closing_tension_n', 0.0), tether=tether,
+            tether_tension_n=f.rig.get('tether_tension_n', 0.0),
+            chaser=f.chaser if tether is not None else None,
+            chaser_size_m=self.run.cfg.chaser.size_m)
 
-
-def _frame_state(result: RunResult):
-    """K -> the state topics of recorded frame k: [(topic, type name, serialised)]."""
-    target = build_target(result.config) if result.target_states is not None else None
-    chaser_params = Rigging(result.config, result.model).chaser_params
-    rig = result.rig_history or []
-    paid, rest = (np.array([r.get(key, np.nan) for r in rig]) for key in (
-        'tether_paid_out_m', 'closing_rest_length_m'))
-    paid_rate, rest_rate = (np.gradient(v, result.time_s) if len(v) > 1 else np.zeros_like(v)
-                            for v in (paid, rest))
-
-    def at(k: int) -> list[tuple[str, str, bytes]]:
-        t, out = float(result.time_s[k]), []
-        if target is not None:
-            body = bodies.body_state(result.target_states[k], target.params)
+    def _state(self, f: Frame) -> list:
+        """The state topics of record instant f; the lines' joint states as functions of
+        the rates (paid-out, rest length)."""
+        t, rig, out = f.time_s, f.rig, []
+        if self._target is not None:
+            body = bodies.body_state(f.tstate, self._target.params)
             out.append((names.TARGET_ODOM, ros_messages.ODOMETRY,
                         bodies.odometry(body, t, names.TARGET_FRAME)))
-        if result.chaser_states is not None:
-            body = bodies.body_state(result.chaser_states[k], chaser_params)
+        if f.chaser is not None:
+            body = bodies.body_state(f.chaser, self._parts.chaser_params)
             out.append((names.CHASER_ODOM, ros_messages.ODOMETRY,
                         bodies.odometry(body, t, names.CHASER_FRAME)))
-        if rig and 'tether_paid_out_m' in rig[k]:
-            out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, bodies.tether_state(
-                t, paid[k], paid_rate[k], rig[k]['tether_tension_n'])))
-        if result.control_history and result.control_history[k] is not None:
-            out.append((names.CONTROL_STATE, ros_messages.JOINT_STATE, serialize_message(
-                ros_messages.metrics(result.control_history[k], t, names.CONTROL_NAMES))))
-        if rig and 'closing_rest_length_m' in rig[k]:
-            out.append((names.CLOSING_LINE_STATE, ros_messages.JOINT_STATE,
-                        bodies.closing_line_state(t, rest[k], rest_rate[k],
-                                                  rig[k]['closing_tension_n'])))
+        if rig is not None and 'tether_paid_out_m' in rig:
+            out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, lambda rates: (
+                bodies.tether_state(t, rig['tether_paid_out_m'], rates[0],
+                                    rig['tether_tension_n']))))
+        if f.control is not None:
+            out.append((names.CONTROL_STATE, *_serialised(
+                ros_messages.metrics(f.control, t, names.CONTROL_NAMES))))
+        if rig is not None and 'closing_rest_length_m' in rig:
+            out.append((names.CLOSING_LINE_STATE, ros_messages.JOINT_STATE, lambda rates: (
+                bodies.closing_line_state(t, rig['closing_rest_length_m'], rates[1],
+                                          rig['closing_tension_n']))))
         return out
-    return at
+
+
+def _serialised(msg) -> tuple[str, bytes]:
+    return ros_messages.type_name(msg), serialize_message(msg)
+
+
+def _rate(before: tuple[float, float] | None, at: tuple[float, float],
+          after: tuple[float, float] | None) -> float:
+    """The rate of change at `at` (time, value) from its neighbours (time, value; None at an
+    end) as np.gradient takes it along a run's record times (its formula for non-uniform
+    spacing: k x interval in floating point is not uniform): second order inside, one-sided
+    at the ends, 0 for a single instant."""
+    t1, f1 = at
+    if before is None and after is None:
+        return 0.0
+    if before is None:
+        t2, f2 = after
+        return (f2 - f1) / (t2 - t1)
+    t0, f0 = before
+    if after is None:
+        return (f1 - f0) / (t1 - t0)
+    t2, f2 = after
+    dx1, dx2 = t1 - t0, t2 - t1
+    a = -dx2 / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    return a * f0 + b * f1 + c * f2
+
