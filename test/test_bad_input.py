@@ -278,7 +278,7 @@ CASES = [  # (id, command, expected fragment of the one-line message[, extra env
      "argument --seed: 'x': must be an integer"),
     ('campaign-set-range', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),
                                   '--set', 'solver.duration_s=-1'],
-     'solver.duration_s = -1.0: out of range, allowed [0.01, 600]'),
+     'solver.duration_s = -1.0: out of range, allowed [0.01, 7200]'),
     ('campaign-out-is-file', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),
                                     '--out', P + 'afile'], 'exists and is not a directory'),
     ('campaign-other-results', CLI + ['campaign', '--config', str(CONFIG_DIR / 'campaign.yaml'),

@@ -101,7 +101,8 @@ class SolverConfig:
     cfl_fraction: float = spec(0.9, 0.01, 1.0, 'fraction of the stable step used when dt_s is 0')
     damping_ratio: float = spec(0.03, 0.0, 1.0, 'axial dashpot of each tether segment while '
                                 'taut, as a fraction of critical damping of its own mode')
-    duration_s: float = spec(180.0, 0.01, 600.0, 'simulated time of a run')
+    duration_s: float = spec(180.0, 0.01, 7200.0, 'simulated time of a run (up to a two-hour '
+                             'tow)')
     record_interval_s: float = spec(0.01, 1e-4, 1.0, 'sampling interval of the time series')
 
 
