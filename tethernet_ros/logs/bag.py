@@ -115,28 +115,44 @@ def _span(stats) -> tuple[int, int]:
     return stats.message_start_time, stats.message_end_time
 
 
-def bag_metadata(files: list[Path]) -> dict:
-    """rosbag2's metadata.yaml content for a bag of complete (indexed) MCAP files, in order."""
+def file_metadata(mcap: Path) -> dict:
+    """What metadata.yaml takes from one complete (indexed) MCAP file: its entry in `files`
+    and its topics (type, serialisation, QoS, type hash, message count), in channel order.
+    The file's summary is read once here; a split bag's writer keeps these, not summaries."""
+    summary = summary_of(mcap)
+    stats = summary.statistics
     topics: dict[str, dict] = {}
-    entries, spans, total = [], [], 0
-    for mcap in files:
-        summary = summary_of(mcap)
-        stats = summary.statistics
-        for cid, ch in sorted(summary.channels.items()):
-            entry = topics.setdefault(ch.topic, {'topic_metadata': {
-                'name': ch.topic, 'type': summary.schemas[ch.schema_id].name,
-                'serialization_format': ch.message_encoding,
-                'offered_qos_profiles': _qos(ch.metadata.get('offered_qos_profiles', '')),
-                'type_description_hash': ch.metadata.get('topic_type_hash', '')},
-                'message_count': 0})
-            entry['message_count'] += stats.channel_message_counts.get(cid, 0)
-        start, end = _span(stats)
-        if stats.message_count:
-            spans.append((start, end))
-        total += stats.message_count
-        entries.append({'path': mcap.name, 'starting_time': {'nanoseconds_since_epoch': start},
-                        'duration': {'nanoseconds': end - start},
-                        'message_count': stats.message_count})
+    for cid, ch in sorted(summary.channels.items()):
+        entry = topics.setdefault(ch.topic, {'topic_metadata': {
+            'name': ch.topic, 'type': summary.schemas[ch.schema_id].name,
+            'serialization_format': ch.message_encoding,
+            'offered_qos_profiles': _qos(ch.metadata.get('offered_qos_profiles', '')),
+            'type_description_hash': ch.metadata.get('topic_type_hash', '')},
+            'message_count': 0})
+        entry['message_count'] += stats.channel_message_counts.get(cid, 0)
+    start, end = _span(stats)
+    return {'file': {'path': mcap.name, 'starting_time': {'nanoseconds_since_epoch': start},
+                     'duration': {'nanoseconds': end - start},
+                     'message_count': stats.message_count},
+            'topics': topics}
+
+
+def bag_metadata(files: list[Path], per_file: list[dict] | None = None) -> dict:
+    """rosbag2's metadata.yaml content for a bag of complete (indexed) MCAP files, in order
+    (`per_file`: their file_metadata, if already read)."""
+    per_file = [file_metadata(f) for f in files] if per_file is None else per_file
+    topics: dict[str, dict] = {}
+    spans, total = [], 0
+    for meta in per_file:
+        for name, t in meta['topics'].items():
+            entry = topics.setdefault(name, {'topic_metadata': t['topic_metadata'],
+                                             'message_count': 0})
+            entry['message_count'] += t['message_count']
+        f = meta['file']
+        if f['message_count']:
+            start = f['starting_time']['nanoseconds_since_epoch']
+            spans.append((start, start + f['duration']['nanoseconds']))
+        total += f['message_count']
     start = min(s for s, _ in spans) if spans else 0
     end = max(e for _, e in spans) if spans else 0
     return {'rosbag2_bagfile_information': {
@@ -145,14 +161,16 @@ def bag_metadata(files: list[Path]) -> dict:
         'starting_time': {'nanoseconds_since_epoch': start},
         'message_count': total, 'topics_with_message_count': list(topics.values()),
         'compression_format': '', 'compression_mode': '',
-        'relative_file_paths': [mcap.name for mcap in files], 'files': entries,
+        'relative_file_paths': [Path(f).name for f in files],
+        'files': [meta['file'] for meta in per_file],
         'custom_data': None, 'ros_distro': ROS_DISTRO}}
 
 
-def write_metadata(files: list[Path]) -> Path:
-    """Write (atomically) the metadata.yaml of the bag directory holding `files`."""
+def write_metadata(files: list[Path], per_file: list[dict] | None = None) -> Path:
+    """Write (atomically) the metadata.yaml of the bag directory holding `files`
+    (`per_file`: their file_metadata, if already read)."""
     files = [Path(f) for f in files]
-    text = yaml.dump(bag_metadata(files), Dumper=_Dumper, sort_keys=False,
+    text = yaml.dump(bag_metadata(files, per_file), Dumper=_Dumper, sort_keys=False,
                      default_flow_style=False)
     target = files[0].parent / METADATA_FILE
     tmp = target.with_name(f'.{METADATA_FILE}.tmp')

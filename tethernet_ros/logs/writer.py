@@ -23,7 +23,13 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from tethernet_ros import __version__
 from tethernet_ros.config import Config, dump_params_file
-from tethernet_ros.logs.bag import OFFERED_QOS_YAML, create_bag, mcap_path, write_metadata
+from tethernet_ros.logs.bag import (
+    OFFERED_QOS_YAML,
+    create_bag,
+    file_metadata,
+    mcap_path,
+    write_metadata,
+)
 from tethernet_ros.logs.schema import definition, type_hash
 
 METADATA_RUN = 'tethernet_run'
@@ -46,7 +52,9 @@ class RunLog:
     chunks reach `max_bag_size_mb` (0: never; None: the config's log.*). The finished file is
     closed completely (metadata records, summary, index) and metadata.yaml rewritten to list
     every finished file before the next file opens; each file carries the `tethernet_run`
-    record, the last one the result. Nothing is kept per message across the run."""
+    record, the last one the result. Nothing is kept per message across the run; mcap's
+    writer keeps an index entry per chunk of the open file (a few KiB each), dropped when the
+    file closes, so a long run's bag should split."""
 
     def __init__(self, bag: Path, cfg: Config, *, source: str, chunk_bytes: int = 256 * 1024,
                  flush_s: float = 1.0, max_bag_duration_s: float | None = None,
@@ -63,6 +71,7 @@ class RunLog:
         self._chunk_bytes = chunk_bytes
         self._flush_s = flush_s
         self.files: list[Path] = []
+        self._per_file: list[dict] = []  # bag.file_metadata of each finished file
         self.counts: dict[str, int] = {}
         self.bytes_written = 0
         self.closed = False
@@ -92,6 +101,7 @@ class RunLog:
             self._writer.add_metadata(METADATA_RESULT, {'json': json.dumps(result)})
         self._writer.finish()
         self._file.close()
+        self._per_file.append(file_metadata(self.files[-1]))
 
     def _should_split(self, time_ns: int) -> bool:
         if self._file_start_ns is None:
@@ -102,7 +112,8 @@ class RunLog:
 
     def _split(self) -> None:
         self._finish()
-        write_metadata(self.files)  # every finished file, readable if the run dies now
+        # every finished file, readable if the run dies now; each file's summary read once
+        write_metadata(self.files, self._per_file)
         self._open(mcap_path(self.bag, len(self.files)))
 
     def _channel(self, topic: str, type_name: str) -> int:
@@ -140,7 +151,7 @@ class RunLog:
         if self.closed:
             return
         self._finish(result)
-        write_metadata(self.files)
+        write_metadata(self.files, self._per_file)
         self.closed = True
 
     def __enter__(self) -> RunLog:
