@@ -2,6 +2,7 @@
 fed frame by frame as a run goes. Pure numpy."""
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -27,7 +28,7 @@ def geometry_series(model: NetModel, positions: np.ndarray) -> dict[str, np.ndar
     centre = positions[:, model.centre_node] @ axis
     ring = positions[:, model.perimeter_nodes]
     ring_p = ring - (ring @ axis)[..., None] * axis          # projection on the net plane
-    e1, e2 = _plane_basis(axis)
+    e1, e2 = _plane_basis(tuple(axis))
     py, pz = ring_p @ e1, ring_p @ e2
     shoelace = 0.5 * np.abs(np.sum(py * np.roll(pz, -1, axis=1) - np.roll(py, -1, axis=1) * pz,
                                    axis=1))
@@ -38,11 +39,17 @@ def geometry_series(model: NetModel, positions: np.ndarray) -> dict[str, np.ndar
             'perimeter_area_m2': shoelace}
 
 
-def _plane_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=8)
+def _plane_basis(axis_xyz: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane normal to the launch axis (computed once per
+    axis: the metrics of every record instant use it)."""
+    axis = np.array(axis_xyz)
     helper = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
     e1 = np.cross(helper, axis)
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
+    e2 = np.cross(axis, e1)
+    e1.flags.writeable = e2.flags.writeable = False  # shared by every call
+    return e1, e2
 
 
 def _crossing(x0: float, y0: float, x1: float, y1: float, level: float) -> float:

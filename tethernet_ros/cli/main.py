@@ -31,8 +31,8 @@ EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 DEFAULT_PORT = 9876
 # `simulate --out`: the frames a run keeps for its figures (simulate_run's keep): the first
-# 1024 (10.6 s at the default record interval: the deployment, the wrap, the closing) each,
-# then 1024 evenly thinned; some 31 MB at subdivisions 1 (241 nodes, 440 elements)
+# 1024 (10.7 s of the default mission at subdivisions 1: the deployment, the wrap, the
+# closing) each, then 1024 evenly thinned
 FIGURE_FRAMES = 2048
 SCHEDULER = re.compile(r'^((tcp|tls|ws|wss|ucx)://)?[^\s/:]+:\d{1,5}$')
 
