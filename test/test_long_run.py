@@ -266,3 +266,30 @@ def test_the_streamed_lines_rates_and_metrics_are_the_whole_runs(tow):
                              finished=k == len(t) - 1, rig=result.rig_history[k])
         got = dict(zip(decoded[METRICS][k].name, decoded[METRICS][k].position))
         assert got == pytest.approx(want, rel=0, abs=0, nan_ok=True), k
+
+
+def test_an_interrupted_run_leaves_its_bag_closed_with_the_runs_state(tmp_path):
+    """Ctrl-C 0.5 s into the run (from the progress callback, as the signal would land):
+    the bag is closed with every instant logged so far and the state as its result."""
+    from tethernet_ros.capture.run import CaptureRun
+    from tethernet_ros.logs.tools import info
+    from tethernet_ros.ros.export import simulate_logged
+    bag, advanced = tmp_path / 'cut', [0.0]
+
+    def progress(sim_s: float) -> None:
+        advanced[0] += sim_s
+        if advanced[0] >= 0.5:
+            raise KeyboardInterrupt
+    run = CaptureRun(load_config(MISSION, ['solver.duration_s=2']))
+    with pytest.raises(KeyboardInterrupt):
+        simulate_logged(run, bag, progress=progress)
+    report = info(bag)  # summary, index and metadata.yaml written
+    assert report['result']['state'] == run.state == 'deploying'
+    assert report['result']['sim_time_s'] == pytest.approx(0.5, abs=0.011)
+    with open(bag / 'cut_0.mcap', 'rb') as fh:
+        clock = [m.log_time for _, _, m in make_reader(fh).iter_messages(topics=[CLOCK])]
+    # every instant up to the interrupt's (the pending one written at the close)
+    assert clock == [int(round(float(k * run.stride) * run.solver.dt_s * 1e9))
+                     for k in range(len(clock))]
+    assert (len(clock) - 1) * run.stride * run.solver.dt_s == pytest.approx(advanced[0],
+                                                                           abs=1e-9)
