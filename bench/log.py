@@ -53,10 +53,11 @@ def recording_cost(subdivisions: int, tmp: Path) -> dict:
             ros_messages.net_markers(s.model, s.x, s.tension, boxes, tstate, 10.0), t))],
         'blocks': lambda t: _blocks(ros_messages.block_messages(s.model, s.x, s.v, s.tension,
                                                                 t)),
-        'metrics': lambda t: [('/x', *_serialised(ros_messages.metrics({'area_m2': 1.0}, t)))],
+        'metrics': lambda t: [('/x', ros_messages.JOINT_STATE,
+                               ros_messages.metrics({'area_m2': 1.0}, t))],
         'diagnostics': lambda t: [('/d', *_serialised(
             ros_messages.diagnostics(b'\x00', 'ok', {'a': 1}, t)))],
-        'clock': lambda t: [('/c', *_serialised(ros_messages.clock(t)))],
+        'clock': lambda t: [('/c', ros_messages.CLOCK, ros_messages.clock(t))],
     }
     cost, serialise = {}, {}
     for name, rate in per_second.items():

@@ -167,6 +167,7 @@ tethernet_capture:
       markers_rate_hz: 30.0
       asleep_markers_rate_hz: 2.0
       blocks_rate_hz: 100.0
+      asleep_blocks_rate_hz: 10.0
       metrics_rate_hz: 100.0
       diagnostics_rate_hz: 2.0
       tension_scale_n: 10.0

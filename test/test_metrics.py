@@ -2,7 +2,13 @@
 import numpy as np
 import pytest
 
-from tethernet_ros.capture.metrics import TENSION_WINDOW_S, fig9_tensions, peak_tensions
+from tethernet_ros.capture.metrics import (
+    TENSION_WINDOW_S,
+    fig9_tensions,
+    frame_geometry,
+    geometry_series,
+    peak_tensions,
+)
 from tethernet_ros.config import load_config
 from tethernet_ros.physics.model import MAIN, SIDE, TOWING, build_model
 
@@ -41,3 +47,17 @@ def test_fig9_tension_never_exceeds_the_largest_sample(model):
     sampled, _ = peak_tensions(model, t, tension)
     for kind in peak:
         assert 0.0 < peak[kind] < sampled[kind]
+
+
+def test_one_frames_geometry_is_the_series_formula(model):
+    """The metrics' single-frame pass (frame_geometry) gives the series' sides and areas of
+    scattered and deployed frames to round-off, and a skewed frame's differ."""
+    rng = np.random.default_rng(3)
+    frames = model.x0 + rng.normal(size=(6, *model.x0.shape)) * np.arange(6)[:, None, None]
+    series = geometry_series(model, frames)
+    for k, x in enumerate(frames):
+        got = frame_geometry(model, x)
+        assert set(got) == set(series) - {'launch_distance_m'}
+        for key, value in got.items():
+            assert value == pytest.approx(series[key][k], rel=1e-12, abs=1e-12), key
+    assert frame_geometry(model, frames[5])['area_m2'] != pytest.approx(series['area_m2'][4])

@@ -567,7 +567,9 @@ def test_the_post_capture_series_read_the_logged_shares_and_axial_rate(towed_log
 def test_a_simulated_bag_slows_the_markers_while_the_net_is_asleep(tmp_path):
     """`simulate --mcap` with towing.net_model rigid logs the markers as the node publishes
     them: every 3rd frame awake (30 Hz on 10 ms frames), every 50th asleep (2 Hz), and at
-    every frame the net fell asleep or woke at; its ~/metrics carry net_asleep and the share."""
+    every frame the net fell asleep or woke at; the blocks' topics every frame awake (100 Hz),
+    every 10th asleep (10 Hz) and at the turns; its ~/metrics carry net_asleep and the
+    share."""
     bag = tmp_path / 'run'
     # towing.* at their limits (sleep_speed_mps 10, hold 0.01 s): seed 0 falls asleep at
     # 5.67 s and the tension wakes it twice by 6.3 s (measured in-process)
@@ -586,5 +588,10 @@ def test_a_simulated_bag_slows_the_markers_while_the_net_is_asleep(tmp_path):
     got = [frame[round(m.markers[0].header.stamp.sec * 1e9 + m.markers[0].header.stamp.nanosec)]
            for _, m in topics[MARKERS]]
     assert got == want
+    want = sorted(turns | {k for k in range(len(asleep)) if not asleep[k] or k % 10 == 0})
+    for topic in (POSES, BLOCK_STATE, names.resolved(names.BLOCK_ODOM, block=10)):
+        got = [frame[round(m.header.stamp.sec * 1e9 + m.header.stamp.nanosec)]
+               for _, m in topics[topic]]
+        assert got == want, topic
     # the share of the run asleep: frames asleep of all (the run's last frame the outcome's)
     assert metrics['net_asleep_share'][-1] == pytest.approx(outcome['net_asleep_share'])

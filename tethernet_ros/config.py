@@ -317,6 +317,10 @@ class NodeConfig:
                                          'they also go out when it falls asleep and when it '
                                          'wakes; 0 = only then')
     blocks_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of the block state topics')
+    asleep_blocks_rate_hz: float = spec(10.0, 0.0, 1000.0, 'rate of the block state topics '
+                                        'while the net is asleep on the target, at most '
+                                        'blocks_rate_hz; they also go out when it falls '
+                                        'asleep and when it wakes; 0 = only then')
     metrics_rate_hz: float = spec(100.0, 0.1, 1000.0, 'rate of ~/metrics')
     diagnostics_rate_hz: float = spec(2.0, 0.1, 50.0, 'rate of /diagnostics')
     tension_scale_n: float = spec(10.0, 0.01, 1e4, 'tension drawn fully red in the markers')

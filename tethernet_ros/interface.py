@@ -39,6 +39,9 @@ WAKE_NET = '~/wake_net'
 TETHER_JOINT = 'main_tether'    # the JointState names of the two lines
 CLOSING_LINE_JOINT = 'closing_line'
 
+BLOCKS_RATE = ('node.blocks_rate_hz (node.asleep_blocks_rate_hz while the net is asleep, and '
+               'when it falls asleep and wakes)')
+
 # (name, type, rate, content): the topic table of docs/interface.md
 TOPICS = [
     (CLOCK, 'rosgraph_msgs/msg/Clock', 'every tick (node.step_rate_hz)',
@@ -46,11 +49,11 @@ TOPICS = [
     (NET_MARKERS, 'visualization_msgs/msg/MarkerArray', 'node.markers_rate_hz '
      '(node.asleep_markers_rate_hz while the net is asleep, and when it falls asleep and wakes)',
      'tethers (LINE_LIST by tension), nodes, blocks, target body and wings (CUBE)'),
-    (BLOCK_POSES, 'geometry_msgs/msg/PoseArray', 'node.blocks_rate_hz',
+    (BLOCK_POSES, 'geometry_msgs/msg/PoseArray', BLOCKS_RATE,
      'positions of blocks 1-10'),
-    (BLOCK_ODOM, 'nav_msgs/msg/Odometry', 'node.blocks_rate_hz',
+    (BLOCK_ODOM, 'nav_msgs/msg/Odometry', BLOCKS_RATE,
      'position and velocity of block k'),
-    (BLOCK_STATE, 'sensor_msgs/msg/JointState', 'node.blocks_rate_hz',
+    (BLOCK_STATE, 'sensor_msgs/msg/JointState', BLOCKS_RATE,
      'per block: position = distance from the launcher (m), velocity = speed (m/s), '
      'effort = towing-tether tension (N)'),
     (METRICS, 'sensor_msgs/msg/JointState', 'node.metrics_rate_hz',

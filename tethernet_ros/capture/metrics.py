@@ -1,11 +1,12 @@
 """Deployment indices (docs/model.md section 6) from recorded positions, from whole series or
-fed frame by frame as a run goes. Pure numpy."""
+fed frame by frame as a run goes. Numpy (and one numba pass for a single frame)."""
 from __future__ import annotations
 
 import functools
 import math
 
 import numpy as np
+from numba import njit
 
 from tethernet_ros.physics.model import TETHER_TYPES, NetModel
 
@@ -37,6 +38,41 @@ def geometry_series(model: NetModel, positions: np.ndarray) -> dict[str, np.ndar
             'short_side_m': np.linalg.norm(cd, axis=1),
             'area_m2': area,
             'perimeter_area_m2': shoelace}
+
+
+def frame_geometry(model: NetModel, x: np.ndarray) -> dict[str, float]:
+    """`geometry_series` of one frame x (n, 3) m, but the launch distance: the same formulas
+    in one compiled pass (the metrics of every record instant; numpy's calls on a single frame
+    cost some 20 times more). Equal to the series' values to round-off."""
+    idx = model.index_nodes
+    e1, e2 = _plane_basis(tuple(model.launch_axis))
+    long_m, short_m, area, ring_area = _frame_geometry(
+        x, idx['A'], idx['B'], idx['C'], idx['D'], model.perimeter_nodes, model.launch_axis,
+        e1, e2)
+    return {'long_side_m': long_m, 'short_side_m': short_m, 'area_m2': area,
+            'perimeter_area_m2': ring_area}
+
+
+@njit(cache=True)
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+@njit(cache=True)
+def _frame_geometry(x, a, b, c, d, ring, axis, e1, e2):
+    ab = x[b] - x[a]
+    cd = x[d] - x[c]
+    cross = np.array([ab[1] * cd[2] - ab[2] * cd[1], ab[2] * cd[0] - ab[0] * cd[2],
+                      ab[0] * cd[1] - ab[1] * cd[0]])
+    twice = 0.0
+    m = len(ring)
+    for i in range(m):
+        p, q = x[ring[i]], x[ring[(i + 1) % m]]
+        p = p - _dot(p, axis) * axis  # projected on the net plane
+        q = q - _dot(q, axis) * axis
+        twice += _dot(p, e1) * _dot(q, e2) - _dot(q, e1) * _dot(p, e2)
+    return (math.sqrt(_dot(ab, ab)), math.sqrt(_dot(cd, cd)), abs(_dot(cross, axis)),
+            0.5 * abs(twice))
 
 
 @functools.lru_cache(maxsize=8)

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from tethernet_ros.capture.metrics import geometry_series
+from tethernet_ros.capture.metrics import frame_geometry
 from tethernet_ros.config import Config
 from tethernet_ros.interface import METRIC_NAMES
 from tethernet_ros.physics.model import NetModel
@@ -170,7 +170,7 @@ def metric_values(model: NetModel, target: TargetModel | None, x: np.ndarray,
     (wrapped from the wrap time on, missed once the run is finished without body contact),
     -1 for a time not reached and for the fields of parts the run does not have. `rig`: the
     closing line and tether values of the instant (closing_tension_n, closed, ...)."""
-    values = {k: float(v[0]) for k, v in geometry_series(model, x[None]).items()}
+    values = frame_geometry(model, x)
     values['launch_distance_m'] = float(x[model.centre_node] @ model.launch_axis
                                         - model.x0[model.centre_node] @ model.launch_axis)
     if target is not None:

@@ -9,6 +9,7 @@ uninitialised, differ). Publishers take the bytes as they are, and the run log s
 """
 from __future__ import annotations
 
+import functools
 import struct
 from dataclasses import dataclass
 
@@ -146,24 +147,66 @@ def odometry(stamp: tuple[int, int], frame_id: str, child_frame_id: str, pose: n
              twist: np.ndarray, pose_covariance: np.ndarray = ZERO_COVARIANCE,
              twist_covariance: np.ndarray = ZERO_COVARIANCE) -> bytes:
     """nav_msgs/Odometry: pose (7,), twist (6,: linear, angular), covariances (36,)."""
-    w = Writer()
-    w.header(stamp, frame_id)
-    w.string(child_frame_id)
-    w.f64(pose)
-    w.f64(pose_covariance)
-    w.f64(twist)
-    w.f64(twist_covariance)
-    return w.bytes()
+    return b''.join((ENCAPSULATION, _STAMP.pack(*stamp), _after_stamp(frame_id, child_frame_id),
+                     _f64_bytes(pose), _f64_bytes(pose_covariance), _f64_bytes(twist),
+                     _f64_bytes(twist_covariance)))
 
 
-def joint_state(stamp: tuple[int, int], frame_id: str, names: list[str], position, velocity,
+def joint_state(stamp: tuple[int, int], frame_id: str, names, position, velocity,
                 effort) -> bytes:
     """sensor_msgs/JointState."""
+    sequences = [np.asarray(values, float) for values in (position, velocity, effort)]
+    template, offsets = _joint_state_layout(frame_id, tuple(names),
+                                            tuple(len(v) for v in sequences))
+    buf = bytearray(template)
+    buf[4:12] = _STAMP.pack(*stamp)
+    for offset, values in zip(offsets, sequences):
+        buf[offset:offset + 8 * len(values)] = _f64_bytes(values)
+    return bytes(buf)
+
+
+def clock(stamp: tuple[int, int]) -> bytes:
+    """rosgraph_msgs/Clock."""
+    return ENCAPSULATION + _STAMP.pack(*stamp)
+
+
+# The messages of every record instant (odometry, joint states) have fixed frame ids and
+# names: their bytes around the numbers are built once (by Writer, so the same layout) and
+# the stamp and numbers filled in.
+_STAMP = struct.Struct('<iI')
+_ZERO_COVARIANCE_BYTES = ZERO_COVARIANCE.tobytes()
+
+
+def _f64_bytes(values) -> bytes:
+    if values is ZERO_COVARIANCE:
+        return _ZERO_COVARIANCE_BYTES
+    return np.ascontiguousarray(values, '<f8').tobytes()
+
+
+@functools.lru_cache(maxsize=256)
+def _after_stamp(*texts: str) -> bytes:
+    """The bytes after a header's stamp up to the float64 fields that follow the strings
+    `texts` (the header's frame id first): their lengths, bytes and padding."""
     w = Writer()
-    w.header(stamp, frame_id)
+    w.header((0, 0), texts[0])
+    for text in texts[1:]:
+        w.string(text)
+    w._align(8)
+    return bytes(w.buf[len(ENCAPSULATION) + _STAMP.size:])
+
+
+@functools.lru_cache(maxsize=256)
+def _joint_state_layout(frame_id: str, names: tuple[str, ...], counts: tuple[int, ...]
+                        ) -> tuple[bytes, tuple[int, ...]]:
+    """A JointState's bytes with zero stamp and values, and the offset of each sequence's
+    values (position, velocity, effort of `counts` values each)."""
+    w = Writer()
+    w.header((0, 0), frame_id)
     w.u32(len(names))
     for name in names:
         w.string(name)
-    for values in (position, velocity, effort):
-        w.f64_sequence(np.asarray(values, float))
-    return w.bytes()
+    offsets = []
+    for count in counts:
+        w.f64_sequence(np.zeros(count))
+        offsets.append(len(w.buf) - 8 * count)
+    return bytes(w.buf), tuple(offsets)

@@ -1,12 +1,12 @@
 """`tethernet simulate --mcap`: a run logged as the node would have logged it, as it runs.
 
 The same topics, types and rates as capture_node (node.* rates, on simulated time; the
-markers slowed while the net is asleep and at each of its turns), through the same RunLog and
-message builders, and the same `~/metrics` values (outcome.metric_values at each record
-instant), so a replay treats both alike. Each record instant is written one
-instant later (the lines' rates in the state topics are taken between the record instants
-either side of it), so the bag grows, and splits, as the run goes; nothing is kept per
-instant.
+markers and the blocks' topics slowed while the net is asleep and at each of its turns),
+through the same RunLog and message builders, and the same `~/metrics` values
+(outcome.metric_values at each record instant), so a replay treats both alike. Each record
+instant is written one instant later (the lines' rates in the state topics are taken between
+the record instants either side of it), so the bag grows, and splits, as the run goes;
+nothing is kept per instant.
 """
 from __future__ import annotations
 
@@ -64,9 +64,11 @@ class RunExport:
                                          ('metrics', n.metrics_rate_hz),
                                          ('state', n.state_rate_hz),
                                          ('diagnostics', n.diagnostics_rate_hz))}
-        rate = min(n.asleep_markers_rate_hz, n.markers_rate_hz)
-        self._asleep_every = (max(1, int(round(1.0 / (rate * cfg.solver.record_interval_s))))
-                              if rate > 0 else 0)
+        self._asleep_every = {  # record instants between them while the net is asleep (0: never)
+            name: (max(1, int(round(1.0 / (rate * cfg.solver.record_interval_s))))
+                   if rate > 0 else 0)
+            for name, rate in (('markers', min(n.asleep_markers_rate_hz, n.markers_rate_hz)),
+                               ('blocks', min(n.asleep_blocks_rate_hz, n.blocks_rate_hz)))}
         self._was_asleep = False  # the net at the instant before
         self._odom_topics = [names.resolved(names.BLOCK_ODOM, k) for k in range(1, 11)]
         self._target = build_target(cfg) if run.target is not None else None
@@ -109,13 +111,14 @@ class RunExport:
         """The topics of record instant f, in the node's order; [(topic, type name, serialised
         or a function of the lines' rates)]."""
         k, t, n, every = f.k, f.time_s, self.run.cfg.node, self.every
-        out = [(names.CLOCK, *_serialised(ros_messages.clock(t)))]
-        if self._markers_due(f):
+        out = [(names.CLOCK, ros_messages.CLOCK, ros_messages.clock(t))]
+        due = self._slowed_due(f)
+        if due('markers'):
             markers = ros_messages.net_markers(self.model, f.x, f.tension, self._boxes, f.tstate,
                                                n.tension_scale_n) + self._rig_markers(f)
             out.append((names.NET_MARKERS, ros_messages.MARKER_ARRAY,
                         ros_messages.markers_message(markers, t)))
-        if k % every['blocks'] == 0:
+        if due('blocks'):
             blocks = ros_messages.block_messages(self.model, f.x, f.v, f.tension, t)
             out.append((names.BLOCK_POSES, ros_messages.POSE_ARRAY, blocks.poses))
             out += [(topic, ros_messages.ODOMETRY, odom)
@@ -124,7 +127,8 @@ class RunExport:
         if k % every['state'] == 0:
             out += self._state(f)
         if k % every['metrics'] == 0:
-            out.append((names.METRICS, *_serialised(ros_messages.metrics(self._metrics(f), t))))
+            out.append((names.METRICS, ros_messages.JOINT_STATE,
+                        ros_messages.metrics(self._metrics(f), t)))
         if k % every['diagnostics'] == 0:
             s = self.run.solver
             out.append((names.DIAGNOSTICS, *_serialised(ros_messages.diagnostics(
@@ -133,20 +137,22 @@ class RunExport:
                  'stable_dt_s': f'{s.stable.dt_s:.6g}'}, t))))
         return out
 
-    def _markers_due(self, f: Frame) -> bool:
-        """Whether record instant f has markers: every node.markers_rate_hz's, every
-        node.asleep_markers_rate_hz's while the net is asleep (never at 0), and at each instant
-        it fell asleep or woke at (the net's state from the instant's `~/metrics` net_asleep)."""
+    def _slowed_due(self, f: Frame):
+        """Name ('markers', 'blocks') -> whether record instant f has its messages: at the
+        node.*_rate_hz, at node.asleep_*_rate_hz while the net is asleep (never at 0), and at
+        each instant it fell asleep or woke at (the net's state from the instant's
+        `~/metrics` net_asleep), as the node publishes them."""
         k = f.k
-        if f.rig is None:
-            return k % self.every['markers'] == 0
-        asleep = f.rig.get('net_asleep') == 1.0
-        was, self._was_asleep = self._was_asleep, asleep
-        if k > 0 and asleep != was:
-            return True
-        if asleep:
-            return self._asleep_every > 0 and k % self._asleep_every == 0
-        return k % self.every['markers'] == 0
+        asleep = f.rig is not None and f.rig.get('net_asleep') == 1.0
+        turned, self._was_asleep = k > 0 and asleep != self._was_asleep, asleep
+
+        def due(name: str) -> bool:
+            if turned:
+                return True
+            if asleep:
+                return self._asleep_every[name] > 0 and k % self._asleep_every[name] == 0
+            return k % self.every[name] == 0
+        return due
 
     def _metrics(self, f: Frame) -> dict[str, float]:
         """The `~/metrics` values of record instant f, as CaptureRun gives them then."""
@@ -184,8 +190,8 @@ class RunExport:
                 bodies.tether_state(t, rig['tether_paid_out_m'], rates[0],
                                     rig['tether_tension_n']))))
         if f.control is not None:
-            out.append((names.CONTROL_STATE, *_serialised(
-                ros_messages.metrics(f.control, t, names.CONTROL_NAMES))))
+            out.append((names.CONTROL_STATE, ros_messages.JOINT_STATE,
+                        ros_messages.metrics(f.control, t, names.CONTROL_NAMES)))
         if rig is not None and 'closing_rest_length_m' in rig:
             out.append((names.CLOSING_LINE_STATE, ros_messages.JOINT_STATE, lambda rates: (
                 bodies.closing_line_state(t, rig['closing_rest_length_m'], rates[1],

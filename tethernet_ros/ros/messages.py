@@ -9,8 +9,6 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 
@@ -44,9 +42,9 @@ from tethernet_ros.physics.target import WING
 from tethernet_ros.ros import cdr
 from tethernet_ros.ros.cdr import MarkerData
 
-MARKER_ARRAY, POSE_ARRAY, ODOMETRY, JOINT_STATE = (
+MARKER_ARRAY, POSE_ARRAY, ODOMETRY, JOINT_STATE, CLOCK = (
     'visualization_msgs/msg/MarkerArray', 'geometry_msgs/msg/PoseArray', 'nav_msgs/msg/Odometry',
-    'sensor_msgs/msg/JointState')
+    'sensor_msgs/msg/JointState', 'rosgraph_msgs/msg/Clock')
 BLOCK_FRAMES = [f'block_{k + 1}' for k in range(N_BLOCKS)]  # child frames and joint names
 
 
@@ -62,9 +60,9 @@ def stamp(time_s: float) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
-def clock(time_s: float) -> Clock:
-    """A /clock message at simulated time `time_s`."""
-    return Clock(clock=stamp(time_s))
+def clock(time_s: float) -> bytes:
+    """The /clock message (serialised, type CLOCK) at simulated time `time_s`."""
+    return cdr.clock(_stamp(time_s))
 
 
 def _stamp(time_s: float) -> tuple[int, int]:
@@ -167,24 +165,25 @@ def block_messages(model: NetModel, x: np.ndarray, v: np.ndarray, tension: np.nd
 
 def towing_tension(model: NetModel, tension: np.ndarray) -> np.ndarray:
     """(10,) N: tension of the towing element attached to each block."""
+    block_of = np.full(model.n_nodes, -1)
+    block_of[model.block_nodes] = np.arange(len(model.block_nodes))
+    k = block_of[model.elem_j]
+    towing = k >= 0
     out = np.zeros(len(model.block_nodes))
-    for k, blk in enumerate(model.block_nodes):
-        out[k] = tension[model.elem_j == blk].max(initial=0.0)
+    np.maximum.at(out, k[towing], tension[towing])
     return out
 
 
-def metrics(values: dict, time_s: float, labels=METRIC_NAMES) -> JointState:
+def metrics(values: dict, time_s: float, labels=METRIC_NAMES) -> bytes:
     """The `~/metrics` values (outcome.metric_values), or another labelled set (`labels`:
-    interface.CONTROL_NAMES for `~/control/state`), as a stamped JointState: `name[k]`
-    labels `position[k]` (a value not given is -1); `velocity` and `effort` hold one NaN per
-    value ("not measured", as sensor_msgs/BatteryState marks an unmeasured value). Not left
-    empty: rosbags' CDR reader aligns an empty float64[] to 8 bytes where Fast CDR writes no
-    padding, and rejects the message (docs/logs.md)."""
-    unmeasured = [math.nan] * len(labels)
-    return JointState(header=Header(stamp=stamp(time_s), frame_id=FRAME_ID),
-                      name=list(labels),
-                      position=[float(values.get(n, -1.0)) for n in labels],
-                      velocity=unmeasured, effort=unmeasured)
+    interface.CONTROL_NAMES for `~/control/state`), as a stamped JointState (serialised):
+    `name[k]` labels `position[k]` (a value not given is -1); `velocity` and `effort` hold
+    one NaN per value ("not measured", as sensor_msgs/BatteryState marks an unmeasured
+    value). Not left empty: rosbags' CDR reader aligns an empty float64[] to 8 bytes where
+    Fast CDR writes no padding, and rejects the message (docs/logs.md)."""
+    unmeasured = np.full(len(labels), math.nan)
+    return cdr.joint_state(_stamp(time_s), FRAME_ID, labels,
+                           [float(values.get(n, -1.0)) for n in labels], unmeasured, unmeasured)
 
 
 def diagnostics(level: bytes, state: str, values: dict, time_s: float) -> DiagnosticArray:

@@ -109,7 +109,7 @@ class CaptureNode(Stepping, Publishing, Node):
         self._line_rate = bodies.RateOf()
         self._wall = dict.fromkeys(WALL_PARTS, 0.0)  # where the ticks' wall time goes (s)
         self._transitions = [(run.time_s, run.state)]
-        self._markers_asleep = False  # the net's state when the markers last went out
+        self._sent_asleep = {'markers': False, 'blocks': False}  # the net when they went out
         self._publish_all(force=True)
 
     def _note_state(self) -> None:

@@ -2,11 +2,12 @@
 
 A mixin of CaptureNode (ros/node.py): it reads the node's `run`, `cfg`, `pacer`, `commands`,
 `sensor`, `live`, `log` and its accounting (`_schedule`, `_wall`, `_transitions`, `_line_rate`,
-`_markers_asleep`), and is called with the run's lock held. Topic names are in
+`_sent_asleep`), and is called with the run's lock held. Topic names are in
 tethernet_ros.interface (see docs/interface.md's generated tables); the messages are built in
 ros/messages.py, ros/bodies.py and ros/cdr.py. While the net is asleep on the target
-(towing.net_model rigid) the markers and the live scene slow to node.asleep_markers_rate_hz,
-and go out at the instants it falls asleep and wakes.
+(towing.net_model rigid) the markers and the live scene slow to node.asleep_markers_rate_hz
+and the blocks' topics to node.asleep_blocks_rate_hz, and go out at the instants it falls
+asleep and wakes.
 """
 from __future__ import annotations
 
@@ -127,23 +128,24 @@ class Publishing:
         run = self.run
         return max(1, round(1.0 / (rate_hz * run.stride * run.solver.dt_s)))
 
-    def _sleep_turned(self) -> bool:
-        """The net has fallen asleep or woken since the markers last went out."""
-        return self.run.solver.asleep != self._markers_asleep
+    def _sleep_turned(self, name: str = 'markers') -> bool:
+        """The net has fallen asleep or woken since `name`'s messages last went out."""
+        return self.run.solver.asleep != self._sent_asleep[name]
 
-    def _markers_due(self, now: float, force: bool) -> bool:
-        """The markers (and the live scene) at node.markers_rate_hz; while the net is asleep
-        (its nodes only ride the body) at node.asleep_markers_rate_hz (at most that; 0:
-        never); always at the instant it falls asleep or wakes, so the net a viewer keeps
-        until the next is never one it has left."""
-        n, asleep = self.cfg.node, self.run.solver.asleep
-        rate = min(n.asleep_markers_rate_hz, n.markers_rate_hz) if asleep else n.markers_rate_hz
-        if force or self._sleep_turned():
-            self._markers_asleep = asleep
+    def _slowed_due(self, name: str, rate_hz: float, asleep_rate_hz: float, now: float,
+                    force: bool) -> bool:
+        """Whether `name`'s messages (the markers and live scene, the blocks' topics) are
+        due: at rate_hz; while the net is asleep (its nodes only ride the body) at
+        asleep_rate_hz (at most rate_hz; 0: never); always at the instant it falls asleep or
+        wakes, so the net a viewer keeps until the next is never one it has left."""
+        asleep = self.run.solver.asleep
+        rate = min(asleep_rate_hz, rate_hz) if asleep else rate_hz
+        if force or self._sleep_turned(name):
+            self._sent_asleep[name] = asleep
             if rate > 0:
-                self._schedule.sent('markers', rate, now)
+                self._schedule.sent(name, rate, now)
             return True
-        return rate > 0 and self._due('markers', rate, now, False)
+        return rate > 0 and self._due(name, rate, now, False)
 
     def _publish_due(self, now: float, *, clock: bool = True, turn_only: bool = False) -> None:
         """/clock and the messages whose rate says they are due (with `turn_only`, only the
@@ -163,11 +165,11 @@ class Publishing:
         run, n = self.run, self.cfg.node
         s, t = run.solver, run.time_s
         if clock:
-            self._emit(self.pub_clock, ros_messages.clock(t))
+            self._emit_serialised(self.pub_clock, ros_messages.clock(t), ros_messages.CLOCK)
             if self.live is not None:
                 self.live.set_time(t)
         self._publish_markers(now, force)
-        if self._due('blocks', n.blocks_rate_hz, now, force):
+        if self._slowed_due('blocks', n.blocks_rate_hz, n.asleep_blocks_rate_hz, now, force):
             blocks = ros_messages.block_messages(s.model, s.x, s.v, s.tension, t)
             self._emit_serialised(self.pub_poses, blocks.poses, ros_messages.POSE_ARRAY)
             for pub, odom in zip(self.pub_odom, blocks.odometry):
@@ -182,7 +184,8 @@ class Publishing:
             self._publish_sensor(t)
         if self._due('metrics', n.metrics_rate_hz, now, force):
             values = run.metrics()
-            self._emit(self.pub_metrics, ros_messages.metrics(values, t))
+            self._emit_serialised(self.pub_metrics, ros_messages.metrics(values, t),
+                                  ros_messages.JOINT_STATE)
             if self.live is not None:
                 self.live.publish_metrics(t, values)
         if self._due('diagnostics', n.diagnostics_rate_hz, now, force):
@@ -190,9 +193,11 @@ class Publishing:
 
     def _publish_markers(self, now: float, force: bool) -> None:
         """The net's, the target's and the lines' markers and the live scene, if due."""
-        if not self._markers_due(now, force):
+        n = self.cfg.node
+        if not self._slowed_due('markers', n.markers_rate_hz, n.asleep_markers_rate_hz, now,
+                                force):
             return
-        run, n = self.run, self.cfg.node
+        run = self.run
         s, t = run.solver, run.time_s
         targeted = s.target is not None
         markers = ros_messages.net_markers(
@@ -232,7 +237,8 @@ class Publishing:
                 t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n']),
                 ros_messages.JOINT_STATE)
         if (control := run.control_state()) is not None:
-            self._emit(self.pub_control, ros_messages.metrics(control, t, names.CONTROL_NAMES))
+            self._emit_serialised(self.pub_control, ros_messages.metrics(
+                control, t, names.CONTROL_NAMES), ros_messages.JOINT_STATE)
         if rig.line is not None:
             line = run.line_state()
             rate = self._line_rate.sample(t, line['rest_length_m'])
