@@ -15,7 +15,10 @@ RADIUS = 1e-3  # side tether: 2 mm diameter
 NO_RIG = ['closing.enabled=false', 'tether.enabled=false']  # hand-built nets: no perimeter
 
 
-def _crossing_solver(speed_mps, friction=0.2):
+SCHEMES = ('reference', 'fast')
+
+
+def _crossing_solver(speed_mps, friction=0.2, scheme='reference'):
     a, ea = chain((0.0, -1.0, 0.0), (0.0, 1.0, 0.0), 10)
     b, eb = chain((0.03, 0.0, -1.0), (0.03, 0.0, 1.0), 10)
     x0 = np.vstack([a, b])
@@ -23,7 +26,7 @@ def _crossing_solver(speed_mps, friction=0.2):
     v0[len(a):, 0] = -speed_mps
     elems = ea + [(i + len(a), j + len(a)) for i, j in eb]
     cfg = load_config(overrides=['target.enabled=false', f'contact.friction={friction}',
-                                 *NO_RIG])
+                                 f'contact.scheme={scheme}', *NO_RIG])
     s = Solver(make_model(x0, v0, elems, [SIDE] * len(elems), 2e-3, cfg=cfg), cfg)
     s.folded[:] = False  # straight tethers, not folded ones
     return s, len(ea)  # A's elements come first; A has len(ea) + 1 nodes
@@ -43,11 +46,12 @@ def _min_distance(s, n_a):
     return best
 
 
+@pytest.mark.parametrize('scheme', SCHEMES)
 @pytest.mark.parametrize('speed, allowed', [(30.0, 0.1), (100.0, 0.6)])
-def test_crossing_tethers_never_pass_through(speed, allowed):
+def test_crossing_tethers_never_pass_through(speed, allowed, scheme):
     """At 30 m/s penetration stays below 10 % of the contact distance (twice the radius),
     checked after every step; at 100 m/s below 60 % of it, and they never cross."""
-    s, n_a = _crossing_solver(speed)
+    s, n_a = _crossing_solver(speed, scheme=scheme)
     mid_a, mid_b = 5, n_a + 1 + 5
     p0 = s.momentum()
     for _ in range(int(0.01 / s.dt_s)):
@@ -58,9 +62,10 @@ def test_crossing_tethers_never_pass_through(speed, allowed):
     np.testing.assert_allclose(s.momentum(), p0, rtol=0, atol=1e-12 * np.abs(p0).max())
 
 
-def test_contact_off_lets_them_pass():
+@pytest.mark.parametrize('scheme', SCHEMES)
+def test_contact_off_lets_them_pass(scheme):
     """The same throw without contact does cross: the test above is not vacuous."""
-    s, n_a = _crossing_solver(30.0)
+    s, n_a = _crossing_solver(30.0, scheme=scheme)
     s.self_contact = False
     s.advance(int(0.01 / s.dt_s))
     assert s.x[n_a + 1 + 5, 0] < s.x[5, 0]
@@ -123,3 +128,42 @@ def test_the_broad_phase_does_not_change_the_result():
     np.testing.assert_array_equal(x1, x2)
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(t1, t2)
+
+
+def _stacked_solver(scheme, v_top=(0.0, 0.0, 0.0), friction=0.3):
+    """Tether B (along y) lying across tether A (along x), A on the top face of a wide plate,
+    under gravity: B rests on A at the crossing, A on the face."""
+    cfg = _box_target_cfg(**{'target.body_x_m': 2.0, 'target.friction': 1.0,
+                             'contact.friction': friction, 'contact.scheme': scheme})
+    z_a = 0.5 + RADIUS
+    z_b = z_a + 2 * RADIUS
+    x0 = [(0.8, 0.0, z_a), (1.2, 0.0, z_a), (1.0, -0.1, z_b), (1.0, 0.1, z_b)]
+    v0 = [(0.0, 0.0, 0.0)] * 2 + [v_top] * 2
+    s = Solver(make_model(x0, v0, [(0, 1), (2, 3)], [SIDE] * 2, 0.01, gravity=(0, 0, -9.81),
+                          cfg=cfg), cfg)
+    s.folded[:] = False
+    return s
+
+
+@pytest.mark.parametrize('scheme', SCHEMES)
+def test_tether_resting_on_a_tether_gains_no_energy(scheme):
+    s = _stacked_solver(scheme)
+    e0 = s.energy()['total_j']
+    worst = 0.0
+    for _ in range(20):
+        s.advance(1000)
+        worst = max(worst, s.energy()['total_j'] - e0)
+    assert worst <= 1e-12 * max(e0, 1.0)
+    # B still on A, at the contact distance: not thrown off, sunk by under 20 % of a radius
+    assert s.x[2:, 2].mean() - s.x[:2, 2].mean() == pytest.approx(2 * RADIUS, abs=0.2 * RADIUS)
+    assert s.contact_summary()['contacts_per_step'] > 0.9
+
+
+@pytest.mark.parametrize('scheme', SCHEMES)
+def test_tether_sliding_along_a_tether_decelerates_as_coulomb_predicts(scheme):
+    """B slides along A (held on the plate by its friction): v(t) = v0 - mu g t."""
+    mu, g, v0 = 0.3, 9.81, 1.0
+    s = _stacked_solver(scheme, v_top=(v0, 0.0, 0.0), friction=mu)
+    s.advance(int(round(0.2 / s.dt_s)))
+    assert s.v[2:, 0].mean() == pytest.approx(v0 - mu * g * s.time_s, rel=0.02)
+    assert abs(s.v[:2, 0]).max() < 1e-6  # A held by the plate

@@ -114,6 +114,10 @@ class ContactConfig:
     skin_m: float = spec(0.01, 1e-4, 1.0, 'Verlet skin of the candidate list')
     horizon_s: float = spec(0.01, 0.0, 1.0, 'candidate boxes also grow by each node\'s speed '
                             'relative to the net times this; longer: fewer rebuilds, more pairs')
+    scheme: str = spec('reference', doc='narrow phase and relaxation: reference (twice the '
+                       'nodes\' relative speed as contact reach, 4 passes) or fast (the pair\'s '
+                       'normal approach plus a slop, passes to a tolerance; docs/model.md)',
+                       choices=('reference', 'fast'))
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from tethernet_ros.physics.contact import (
     self_contact,
     update_list,
 )
+from tethernet_ros.physics.contact_fast import FAST, SCHEMES, fast_contact
 from tethernet_ros.physics.rigging import (
     L_ACTIVE,
     L_DRUM,
@@ -298,7 +299,10 @@ def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_
             if target_on:
                 rigid_motion(target, body)
             update_list(net, state, contact, body, target_on, dt)
-            self_contact(net, state, contact, dt)
+            if contact.scheme == FAST:
+                fast_contact(net, state, contact, dt)
+            else:
+                self_contact(net, state, contact, dt)
             contact.stats[S_STEPS] += 1
         if target_on:
             target_contact(net, state, target, dt, time_s + (step + 1) * dt)
@@ -371,16 +375,17 @@ def warm_up() -> None:
     state = NetState(x=x, v=np.zeros((2, 3)), force=np.zeros((2, 3)), tension=np.zeros(1),
                      folded=np.ones(1, np.bool_))
     advance(net, state, 1e-3, 1)
-    contact = ContactState(pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0),
-                           x_build=x.copy(), x_prev=x.copy(), frame=np.zeros(N_FRAME),
-                           frame_elapsed_s=0.0,
-                           budget=np.zeros(2), moved=np.zeros(2), step=np.zeros(2),
-                           bounds=np.zeros(N_BOUNDS), friction=0.2, skin_m=0.01,
-                           horizon_s=0.01, stats=np.zeros(N_STATS))
     tstate = np.zeros(STATE_SIZE)
     views = target_state(tstate)
     views.quaternion[0] = 1.0
     target = Target(*views, params=np.ones(N_TPARAMS), events=np.zeros(N_EVENTS),
                     boxes=np.array([[0.0, 0.0, 0.0, 0.5, 0.5, 0.5, BODY]]))
-    advance_contact(net, state, contact, target, idle_rig(), 1e-3, 1, 0.0, True, True)
+    for scheme in range(len(SCHEMES)):
+        contact = ContactState(pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0),
+                               x_build=x.copy(), x_prev=x.copy(), frame=np.zeros(N_FRAME),
+                               frame_elapsed_s=0.0,
+                               budget=np.zeros(2), moved=np.zeros(2), step=np.zeros(2),
+                               bounds=np.zeros(N_BOUNDS), friction=0.2, skin_m=0.01,
+                               horizon_s=0.01, stats=np.zeros(N_STATS), scheme=scheme)
+        advance_contact(net, state, contact, target, idle_rig(), 1e-3, 1, 0.0, True, True)
     energies(net, state, x)

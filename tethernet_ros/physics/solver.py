@@ -19,6 +19,7 @@ from tethernet_ros.physics.contact import (
     S_STEPS,
     element_radius,
 )
+from tethernet_ros.physics.contact_fast import SCHEMES
 from tethernet_ros.physics.model import NetModel, build_model, tether_properties
 from tethernet_ros.physics.rigging import Rigging
 from tethernet_ros.physics.sleep import NetSleep, advance_asleep, merge, split
@@ -124,7 +125,7 @@ class Solver:
             x_prev=self.x.copy(), frame=np.zeros(N_FRAME), frame_elapsed_s=0.0,
             budget=np.zeros(n), moved=np.zeros(n), step=np.zeros(n), bounds=np.zeros(N_BOUNDS),
             friction=c.friction, skin_m=c.skin_m, horizon_s=c.horizon_s,
-            stats=self.contact_stats)
+            stats=self.contact_stats, scheme=SCHEMES.index(c.scheme))
         self.target: TargetModel | None = build_target(cfg) if cfg.target.enabled else None
         if self.target is not None:
             self.tstate = self.target.state0.copy()
