@@ -180,7 +180,7 @@ def fast_contact(net, state, contact, dt):
 
 @njit(cache=True, boundscheck=False)
 def _corner_max(y, y0, a, b, c, d):
-    """max |(y_i - y0_i) - (y_j - y0_j)| over i in (a, b), j in (c, d)."""
+    """The largest |(y_i - y0_i) - (y_j - y0_j)| over i in (a, b), j in (c, d)."""
     top = 0.0
     for i in (a, b):
         for j in (c, d):
@@ -192,7 +192,7 @@ def _corner_max(y, y0, a, b, c, d):
 
 @njit(cache=True, boundscheck=False)
 def _corner_speed(v, a, b, c, d):
-    """max |v_i - v_j| over i in (a, b), j in (c, d) (m/s)."""
+    """The largest |v_i - v_j| over i in (a, b), j in (c, d) (m/s)."""
     top = 0.0
     for i in (a, b):
         for j in (c, d):
