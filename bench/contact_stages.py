@@ -1,21 +1,25 @@
 """Where a dense contact step's time goes, stage by stage: prints one JSON object.
 
-Run: python bench/contact_stages.py (writes bench/results/contact_stages.json). For
-subdivisions 1, 2 and 4 the default mission (config/default.yaml) is run to START_S (the net
-wrapped on the body, its closing line closed, the towing about to start), then STEPS steps
-are taken with the stages of `kernels.advance_contact` called one by one from Python, in its
-order, each timed less the cost of calling a kernel that does nothing: `truss` (tether
-forces, closing line, velocity update, main tether, position update, the bodies),
-`update_list` (the candidate list's check and rebuilds), `self_contact` (the narrow phase
-and the relaxation), `target_contact`. The same steps through `advance_contact` give the
-same state to the bit (checked, and reported as `same_state_as_kernel`), so the stages are
+Run: python bench/contact_stages.py [--scheme reference|fast] [--subdivisions N ...] (writes
+bench/results/contact_stages.json, with --scheme fast contact_stages_fast.json). For
+subdivisions 1, 2 and 4 (or those given) the default mission (config/default.yaml) is run to
+START_S (the net wrapped on the body, its closing line closed, the towing about to start),
+then STEPS steps are taken with the stages of `kernels.advance_contact` called one by one
+from Python, in its order, each timed less the cost of calling a kernel that does nothing:
+`truss` (tether forces, closing line, velocity update, main tether, position update, the
+bodies), `update_list` (the candidate list's check and rebuilds), `self_contact` (the narrow
+phase and the relaxation of contact.scheme), `target_contact`. The same steps through
+`advance_contact` give the same state to the bit (checked, and reported as
+`same_state_as_kernel`), so the stages are
 the kernel's. Also per step: the candidate pairs, the contacts that pushed, the rebuilds;
 and the speeds of the nodes relative to the body's rigid motion (how hard the net sloshes in
 its wrap: what sets the contact work).
 """
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -35,6 +39,7 @@ from tethernet_ros.physics.contact import (
     self_contact,
     update_list,
 )
+from tethernet_ros.physics.contact_fast import fast_contact
 from tethernet_ros.physics.rigging import L_ACTIVE
 from tethernet_ros.physics.target import integrate_target, rigid_motion, target_contact
 from tethernet_ros.physics.tether import tether_step, wrench_step
@@ -81,8 +86,12 @@ def _nothing(net, state, contact, target, rig, dt):
     pass
 
 
-def _run_to_start(subdivisions: int) -> CaptureRun:
-    cfg = load_config(MISSION, [f'net.subdivisions={subdivisions}'])
+def _config(subdivisions: int, scheme: str):
+    return load_config(MISSION, [f'net.subdivisions={subdivisions}', f'contact.scheme={scheme}'])
+
+
+def _run_to_start(subdivisions: int, scheme: str) -> CaptureRun:
+    cfg = _config(subdivisions, scheme)
     run = CaptureRun(cfg)
     run.launch()
     while run.time_s < START_S:
@@ -99,29 +108,30 @@ def _relative_speeds(run: CaptureRun) -> dict:
             'max_mps': float(rel.max())}
 
 
-def _stages(run: CaptureRun) -> list:
+def _stages(run: CaptureRun, scheme: str) -> list:
     """(name, call) of each stage of one step of `run`, in advance_contact's order."""
     s = run.solver
     net, state, contact, target = s._net, s._state, s._contact, s._target
     rig, dt, body = s.rig.container, s.dt_s, np.zeros(N_FRAME)
+    narrow = fast_contact if scheme == 'fast' else self_contact
     return [('truss', lambda: _forces(net, state, rig, dt)),
             ('update_list', lambda: _list(net, state, contact, target, rig, body, dt)),
-            ('self_contact', lambda: self_contact(net, state, contact, dt)),
+            ('self_contact', lambda: narrow(net, state, contact, dt)),
             ('target_contact', lambda: target_contact(net, state, target, dt, s.time_s + dt)),
             ('truss', lambda: _positions(state, contact, target, rig, dt))]
 
 
-def stage_row(subdivisions: int) -> dict:
+def stage_row(subdivisions: int, scheme: str) -> dict:
     """The stages' wall time per step (median over REPEATS runs from START_S)."""
-    warm = CaptureRun(load_config(MISSION, [f'net.subdivisions={subdivisions}']))
+    warm = CaptureRun(_config(subdivisions, scheme))
     warm.launch()
-    for _, call in _stages(warm):  # compile (or load) the stage kernels
+    for _, call in _stages(warm, scheme):  # compile (or load) the stage kernels
         call()
     per_stage: dict[str, list[float]] = {}
     for _ in range(REPEATS):
-        run = _run_to_start(subdivisions)
+        run = _run_to_start(subdivisions, scheme)
         s = run.solver
-        calls = _stages(run)
+        calls = _stages(run, scheme)
         empty = []
         for _ in range(200):
             t0 = time.perf_counter()
@@ -141,14 +151,14 @@ def stage_row(subdivisions: int) -> dict:
             per_stage.setdefault(name, []).append(wall_s / STEPS * 1e6)
         stats = s.contact_stats - stats0
         staged = run
-    reference = _run_to_start(subdivisions)
+    reference = _run_to_start(subdivisions, scheme)
     r = reference.solver
     kernels.advance_contact(r._net, r._state, r._contact, r._target, r.rig.container, r.dt_s,
                             STEPS, r.time_s, True, True)
     same = bool(np.array_equal(r.x, staged.solver.x) and np.array_equal(r.v, staged.solver.v))
     stages = {name: statistics.median(v) for name, v in per_stage.items()}
     total = sum(stages.values())
-    return {'subdivisions': subdivisions, 'nodes': s.model.n_nodes,
+    return {'subdivisions': subdivisions, 'scheme': scheme, 'nodes': s.model.n_nodes,
             'elements': s.model.n_elements, 'start_s': round(START_S, 3), 'steps': STEPS,
             'state': run.state, 'us_per_step': stages, 'total_us_per_step': total,
             'share': {name: us / total for name, us in stages.items()},
@@ -161,12 +171,18 @@ def stage_row(subdivisions: int) -> dict:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--scheme', choices=('reference', 'fast'), default='reference')
+    ap.add_argument('--subdivisions', type=int, nargs='+', default=SUBDIVISIONS)
+    args = ap.parse_args()
     kernels.warm_up()
-    rows = [stage_row(n) for n in SUBDIVISIONS]
+    rows = [stage_row(n, args.scheme) for n in args.subdivisions]
     text = json.dumps({'benchmark': 'contact_stages', 'case': MISSION.name, 'repeats': REPEATS,
+                       'scheme': args.scheme, 'load_average': os.getloadavg(),
                        'note': 'wall us per step of each stage, less the call overhead',
                        'rows': rows}, indent=2)
-    RESULTS.write_text(text + '\n')
+    out = RESULTS if args.scheme == 'reference' else RESULTS.with_name('contact_stages_fast.json')
+    out.write_text(text + '\n')
     print(text)
 
 

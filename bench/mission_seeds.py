@@ -4,8 +4,10 @@
 [--out FILE]` prints JSON (and writes bench/results/mission_seeds.json, or FILE): for each
 seed the outcome's result, `wrap_time_s`, `closed_s`, first contact, the residual rate and
 detumble time (when the run is long enough to have them), the deepest tether-tether overlap
-(`overlap_m`: the 99th percentile of each record interval's deepest, and the deepest of the
-run) and the wall time of the run (config/default.yaml, 10 s by default, seeds 0 to 7,
+(`deepest_per_interval_m`: the 99th percentile of each record interval's deepest, and the
+deepest of the run; `overlapping_pairs`: every SAMPLE_S from the wrap on, the pairs that
+overlap, how many per sample, their depth's 99th percentile and maximum) and the wall time of
+the run's stepping (config/default.yaml, 10 s by default, seeds 0 to 7,
 contact.scheme reference). Compare two such files with `--compare BEFORE AFTER`: per seed,
 the same result, wrap within 0.05 s, line closed within 0.3 s (the bar a change of the
 contact scheme has to meet).
@@ -19,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -26,11 +29,32 @@ sys.path.insert(0, str(ROOT))
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
 from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.physics import kernels  # noqa: E402
-from tethernet_ros.physics.contact import S_MAX_PENETRATION  # noqa: E402
+from tethernet_ros.physics.contact import S_MAX_PENETRATION, closest_params, point  # noqa: E402
+from tethernet_ros.physics.model import tether_properties  # noqa: E402
 
 SEEDS = range(8)
 WRAP_TOLERANCE_S = 0.05
 CLOSED_TOLERANCE_S = 0.3
+
+
+SAMPLE_S = 0.1  # the overlaps of every tether pair, every this after the wrap
+
+
+@njit(cache=True)
+def overlaps(x, elem_i, elem_j, radius, folded):
+    """The overlap depth (m) of every pair of unfolded elements sharing no node that overlap."""
+    out = []
+    for e1 in range(elem_i.shape[0]):
+        for e2 in range(e1 + 1, elem_i.shape[0]):
+            a, b, c, d = elem_i[e1], elem_j[e1], elem_i[e2], elem_j[e2]
+            if folded[e1] or folded[e2] or a == c or a == d or b == c or b == d:
+                continue
+            s, u = closest_params(point(x, a), point(x, b), point(x, c), point(x, d))
+            gap = np.sqrt(np.sum(((1 - s) * x[a] + s * x[b] - (1 - u) * x[c] - u * x[d]) ** 2))
+            gap -= radius[e1] + radius[e2]
+            if gap < 0.0:
+                out.append(-gap)
+    return out
 
 
 def fly(seed: int, subdivisions: int, duration_s: float, scheme: str = 'reference') -> dict:
@@ -40,21 +64,38 @@ def fly(seed: int, subdivisions: int, duration_s: float, scheme: str = 'referenc
                                                       f'contact.scheme={scheme}'])
     run = CaptureRun(cfg, seed=seed)
     run.launch()
-    stats, deepest = run.solver.contact_stats, []
-    start = time.perf_counter()
+    s, m = run.solver, run.model
+    radius = 0.5 * tether_properties(cfg)[0][m.elem_type]
+    stats, deepest, depths, sampled = s.contact_stats, [], [], 0
+    every = max(1, int(round(SAMPLE_S / (run.stride * s.dt_s))))
+    wall = 0.0
     while not run.finished:
+        start = time.perf_counter()
         run.advance(run.stride)
+        wall += time.perf_counter() - start
         deepest.append(stats[S_MAX_PENETRATION])
         stats[S_MAX_PENETRATION] = 0.0  # each record interval's own deepest overlap
-    wall = time.perf_counter() - start
+        if run.wrap_time_s is not None and len(deepest) % every == 0:
+            depths += overlaps(s.x, m.elem_i, m.elem_j, radius, s.folded)
+            sampled += 1
     out = run.outcome()
     return {'seed': seed, 'scheme': scheme, 'result': out['result'],
             'wrap_time_s': out['wrap_time_s'], 'closed_s': out['closed_s'],
             'first_contact_s': out.get('first_contact_s'),
             'residual_rate_deg_s': out.get('residual_rate_deg_s'),
             'detumbled_s': out.get('detumbled_s'),
-            'overlap_m': {'p99': float(np.percentile(deepest, 99)), 'max': float(max(deepest))},
+            'deepest_per_interval_m': {'p99': float(np.percentile(deepest, 99)),
+                                       'max': float(max(deepest))},
+            'overlapping_pairs': _overlap_summary(depths, sampled),
             'wall_s': wall, 'real_time_factor': duration_s / wall}
+
+
+def _overlap_summary(depths: list, samples: int) -> dict:
+    """The overlapping pairs every SAMPLE_S from the wrap: per sample, depth p99 and max."""
+    if not depths:
+        return {'samples': samples, 'per_sample': 0.0, 'p99_m': 0.0, 'max_m': 0.0}
+    return {'samples': samples, 'per_sample': len(depths) / max(samples, 1),
+            'p99_m': float(np.percentile(depths, 99)), 'max_m': float(max(depths))}
 
 
 def _within(before: float | None, after: float | None, tolerance: float) -> bool:

@@ -112,13 +112,15 @@ def test_node_resting_on_a_face_gains_no_energy():
     assert s.x[0, 2] - (s.tstate[2] + 0.5) == pytest.approx(RADIUS, abs=1e-6)
 
 
-def test_the_broad_phase_does_not_change_the_result():
+@pytest.mark.parametrize('scheme', SCHEMES)
+def test_the_broad_phase_does_not_change_the_result(scheme):
     """The contacts of a step and their order follow from the state alone: another skin and
     horizon (other candidate lists, rebuilt at other steps) give the same run to the bit."""
     runs = []
     for skin, horizon in ((0.01, 0.01), (0.05, 0.03)):
         cfg = load_config(CONFIG_DIR / 'default.yaml', [f'contact.skin_m={skin}',
-                                                   f'contact.horizon_s={horizon}'])
+                                                   f'contact.horizon_s={horizon}',
+                                                   f'contact.scheme={scheme}'])
         s = Solver(build_model(cfg, 0), cfg)
         s.advance(int(round(2.2 / s.dt_s)))  # deployment, first touch and the wrap begins
         runs.append((s.x.copy(), s.v.copy(), s.tstate.copy(), s.contact_summary()))
