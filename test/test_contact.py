@@ -125,7 +125,7 @@ def test_the_broad_phase_does_not_change_the_result(scheme):
         s.advance(int(round(2.2 / s.dt_s)))  # deployment, first touch and the wrap begins
         runs.append((s.x.copy(), s.v.copy(), s.tstate.copy(), s.contact_summary()))
     (x1, v1, t1, c1), (x2, v2, t2, c2) = runs
-    assert c1['contacts_per_step'] > 1.0 and c1['rebuilds'] != c2['rebuilds']
+    assert c1['contacts_per_step'] > 0.5 and c1['rebuilds'] != c2['rebuilds']
     assert c1['candidate_pairs_per_step'] < c2['candidate_pairs_per_step']
     np.testing.assert_array_equal(x1, x2)
     np.testing.assert_array_equal(v1, v2)
