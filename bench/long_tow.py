@@ -13,12 +13,14 @@ sample, slope_mib_per_hour a straight-line fit over the second half of the run (
 more would add); closed_mib once the bag is closed, after_figures_mib once the figures are
 drawn. Then every file of the bag is decoded by mcap's reader (mcap-ros2-support, file by
 file, every message unless --decode-stride) and the bag by rosbags (AnyReader), counted
-against metadata.yaml. Writes bench/results/long_tow.json (or --out).
+against metadata.yaml. Beside them the truss-only ns per element-step of the same process
+(bench/solver.py's row) and the load average. Writes bench/results/long_tow.json (or --out).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import sys
@@ -166,7 +168,11 @@ def main() -> None:
         row['bag'] = read_back(work / 'bag', args.decode_stride)
     finally:
         shutil.rmtree(work)
+    sys.path.insert(0, str(ROOT / 'bench'))
+    from towing import truss_only_ns
     report = {'benchmark': 'long_tow', 'case': MISSION.name, 'overrides': overrides,
+              'truss_only_ns_per_element_step': truss_only_ns(),
+              'load_average_1min': os.getloadavg()[0],
               'subdivisions': cfg.net.subdivisions,
               'record_interval_s': cfg.solver.record_interval_s, 'figures': args.figures,
               'machine': platform.processor() or platform.machine(), **row}
