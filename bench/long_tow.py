@@ -36,6 +36,7 @@ from rosbags.highlevel import AnyReader
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from tethernet_ros.capture.metrics import frame_geometry  # noqa: E402
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
 from tethernet_ros.capture.timeseries import TimeseriesCsv  # noqa: E402
 from tethernet_ros.cli.main import FIGURE_FRAMES  # noqa: E402
@@ -60,6 +61,7 @@ def tow(cfg, bag: Path, out: Path | None) -> dict:
     """The run, its memory samples and wall times."""
     kernels.warm_up()
     run = CaptureRun(cfg)
+    frame_geometry(run.model, run.solver.x)  # the metrics' kernel loaded before the samples
     samples, clock = [], {'sim_s': 0.0, 'next_s': 0.0}
     start = time.perf_counter()
 
