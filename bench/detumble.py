@@ -9,6 +9,7 @@ processes (the machine is shared), run under `nice`.
     nice -n 5 .venv/bin/python bench/detumble.py                   # acceptance: 180 s, seeds 0-7
     nice -n 5 .venv/bin/python bench/detumble.py --table           # + the robustness cases
     .venv/bin/python bench/detumble.py --cases base --seeds 0 1 --duration 60 --set k=v
+    nice -n 5 .venv/bin/python bench/detumble.py --attachments 2 --seeds 0 1 2 3   # two tethers
 """
 from __future__ import annotations
 
@@ -58,6 +59,7 @@ def one(job: tuple[str, list[str], int, float]) -> dict:
     return {'case': case, 'seed': seed, 'state': run.state, 'result': out['result'],
             'wing_strike': out['wing_strike'],
             'residual_rate_deg_s': out['residual_rate_deg_s'],
+            'axial_rate_deg_s': out.get('axial_rate_deg_s'),
             'rate_50_60_deg_s': float(rate[window].max()) if window.any() else None,
             'detumbled_s': out['detumbled_s'],
             'closest_approach_m': out.get('closest_approach_m'),
@@ -99,10 +101,14 @@ def main(argv=None) -> int:
     ap.add_argument('--seeds', nargs='*', type=int, default=list(range(8)))
     ap.add_argument('--duration', type=float, default=180.0)
     ap.add_argument('--set', action='append', default=[], help='an extra override key=value')
+    ap.add_argument('--attachments', type=int, choices=(1, 2), default=None,
+                    help='tether.attachments for every case (default: the mission\'s)')
     ap.add_argument('--processes', type=int, default=2)
     ap.add_argument('--out', type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     cases = args.cases or (TABLE if args.table else ['base'])
+    if args.attachments is not None:
+        args.set.append(f'tether.attachments={args.attachments}')
     jobs = [(c, [*CASES[c], *args.set], s, args.duration) for c in cases for s in args.seeds]
     start = time.perf_counter()
     with get_context('spawn').Pool(min(2, args.processes)) as pool:

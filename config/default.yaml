@@ -104,6 +104,9 @@ tethernet_capture:
       winch_speed_mps: 3.0
       min_length_m: 20.0
       setpoint_min_n: 1.0
+      attachments: 1
+      attachment_spacing_m: 2.0
+      spool_spacing_m: 1.5
     chaser:
       mass_kg: 500.0
       size_m: 1.5

@@ -199,6 +199,14 @@ class TetherConfig:
     setpoint_min_n: float = spec(1.0, 0.01, 1e5, 'lowest tension setpoint a command or the '
                                  'detumble controller may give the winch (the highest: '
                                  'tension_limit_n)')
+    attachments: int = spec(1, 1, 2, 'main tethers: 1, one to the bridle at the net centre; 2, '
+                            'two, each with its own spool and winch, to bridles '
+                            'attachment_spacing_m apart (docs/model.md, section 11)')
+    attachment_spacing_m: float = spec(2.0, 0.1, 20.0, 'attachments 2: the bridles\' centres '
+                                       'this far apart, either side of the net centre along '
+                                       'its width (8 m) axis, in the flat layout')
+    spool_spacing_m: float = spec(1.5, 0.0, 50.0, 'attachments 2: the two spools this far '
+                                  'apart on the chaser\'s front face, along its z axis')
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ CLOSING_LINE_STATE = '~/closing_line/state'
 CONTROL_STATE = '~/control/state'
 CHASER_WRENCH = '~/chaser/wrench_cmd'   # subscribed: the user's GNC commands
 WINCH_TENSION = '~/tether/winch_tension_cmd'
+WINCH2_TENSION = '~/tether/winch2_tension_cmd'  # tether.attachments 2: the second winch
 TARGET_RELATIVE = '~/sensors/target_relative'  # sensors.enabled only
 
 LAUNCH = '~/launch'
@@ -37,6 +38,7 @@ CLOSE = '~/close'
 STEP = '~/step'
 WAKE_NET = '~/wake_net'
 TETHER_JOINT = 'main_tether'    # the JointState names of the two lines
+TETHER2_JOINT = 'main_tether_2'  # tether.attachments 2: the second main tether's
 CLOSING_LINE_JOINT = 'closing_line'
 
 # (name, type, rate, content): the topic table of docs/interface.md
@@ -86,6 +88,8 @@ COMMANDS = [
      f'force (N) and torque (N m) on the chaser, held until replaced; frame_id '
      f'`{FRAME_ID}` or `{CHASER_FRAME}` (body axes, rotated with the chaser)'),
     (WINCH_TENSION, 'std_msgs/msg/Float64', 'the main tether winch\'s tension setpoint (N)'),
+    (WINCH2_TENSION, 'std_msgs/msg/Float64', 'tether.attachments 2: the second main tether '
+     'winch\'s tension setpoint (N; refused with one tether)'),
 ]
 # (name, type, what it does): the service table of docs/interface.md
 SERVICES = [

@@ -3,7 +3,8 @@ tether's winch, checked and saturated at the documented limits (docs/gnc.md, "Co
 limits"). Pure functions; `CaptureRun.command` holds the result until replaced.
 
 A command is a chaser force and torque (3-vectors, launcher frame, N and N m, at the chaser's
-centre of mass) and the winch's tension setpoint (N). Non-finite values or a wrong shape are
+centre of mass) and the winch's tension setpoint (N), with tether.attachments 2 the second
+winch's too. Non-finite values or a wrong shape are
 refused (InputError naming the field); values past a limit are saturated: a vector is scaled
 down to its limit (its direction kept), the setpoint clipped into its range.
 """
@@ -20,11 +21,13 @@ from tethernet_ros.errors import InputError
 
 @dataclass(frozen=True)
 class Command:
-    """A saturated command: force (3,) N, torque (3,) N m, winch setpoint (N)."""
+    """A saturated command: force (3,) N, torque (3,) N m, winch setpoint (N); the second
+    tether's winch setpoint (N; tether.attachments 2, else None)."""
 
     force_n: np.ndarray
     torque_nm: np.ndarray
     winch_tension_n: float
+    winch2_tension_n: float | None = None
 
 
 def control_limits(cfg: Config) -> dict[str, float]:
@@ -81,5 +84,9 @@ def saturate(command: Command, limits: dict[str, float]) -> tuple[Command, dict[
     force, f_clip = saturate_norm(command.force_n, limits['max_force_n'])
     torque, t_clip = saturate_norm(command.torque_nm, limits['max_torque_nm'])
     winch, w_clip = saturate_setpoint(command.winch_tension_n, limits)
-    return (Command(force, torque, winch),
+    winch2 = command.winch2_tension_n
+    if winch2 is not None:
+        winch2, w2_clip = saturate_setpoint(winch2, limits)
+        w_clip = w_clip or w2_clip
+    return (Command(force, torque, winch, winch2),
             {'force_clipped': f_clip, 'torque_clipped': t_clip, 'winch_clipped': w_clip})

@@ -75,6 +75,7 @@ from tethernet_ros.capture.outcome import (
 from tethernet_ros.capture.outcome import RELEASED as R_RELEASED
 from tethernet_ros.capture.outcome import SECURED as R_SECURED
 from tethernet_ros.capture.outcome import WING_STRIKE as R_WING_STRIKE
+from tethernet_ros.capture.two_point import Pair, two_point_command
 from tethernet_ros.config import Config, detumble_refusal
 from tethernet_ros.errors import DivergenceError, TethernetError
 from tethernet_ros.interface import CONTROL_MODES
@@ -272,11 +273,15 @@ class CaptureRun:
                 self.detumble_start_s = self.time_s
                 self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
                                                               - sense.target_position_m))
+            if self.solver.rig.tether2 is not None:
+                return two_point_command(self.cfg, sense, self._pair(),
+                                         self._separation_ref_m), 'detumble'
             return detumble_command(self.cfg, sense, self._separation_ref_m), 'detumble'
         if self.closed_s is not None:
             thrust = thrust_n(self.time_s, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n)
-        return Command(-thrust * self.model.launch_axis, np.zeros(3),
-                       self.cfg.tether.tension_setpoint_n), 'towing'
+        setpoint = self.cfg.tether.tension_setpoint_n
+        return Command(-thrust * self.model.launch_axis, np.zeros(3), setpoint,
+                       setpoint if self.solver.rig.tether2 is not None else None), 'towing'
 
     def _apply_control(self) -> None:
         """The command in force (external parts over the built-in ones), saturated, to the
@@ -285,14 +290,18 @@ class CaptureRun:
         ext, raw = self._external, self._asked
         command, _ = saturate(Command(ext.get('force_n', builtin.force_n),
                                       ext.get('torque_nm', builtin.torque_nm),
-                                      ext.get('winch_tension_n', builtin.winch_tension_n)),
+                                      ext.get('winch_tension_n', builtin.winch_tension_n),
+                                      ext.get('winch2_tension_n', builtin.winch2_tension_n)),
                               self._limits)
         asked = Command(raw.get('force_n', builtin.force_n),
                         raw.get('torque_nm', builtin.torque_nm),
-                        raw.get('winch_tension_n', builtin.winch_tension_n))
+                        raw.get('winch_tension_n', builtin.winch_tension_n),
+                        raw.get('winch2_tension_n', builtin.winch2_tension_n))
         rig = self.solver.rig
         rig.set_wrench(command.force_n, command.torque_nm)
         rig.set_winch_setpoint(command.winch_tension_n)
+        if command.winch2_tension_n is not None:
+            rig.set_winch2_setpoint(command.winch2_tension_n)
         mode = 'external' if ext else 'brake' if rig.winch_mode == 'brake' else mode
         self._control = (mode, asked, command)
 
@@ -320,7 +329,10 @@ class CaptureRun:
             return self._sensed[1]
         t, c = s.tstate, rig.chaser
         spool, bridle = rig.tether_end_points(s.x)
-        axis = rotation(np.ascontiguousarray(c[6:10])) @ rig.attach_body
+        if rig.tether2 is not None:  # the pair's midpoints
+            spool2, bridle2 = rig.tether2_end_points(s.x)
+            spool, bridle = 0.5 * (spool + spool2), 0.5 * (bridle + bridle2)
+        axis = rotation(np.ascontiguousarray(c[6:10])) @ rig.chaser_model.attach_body
         sense = Sense(t[0:3].copy(), t[3:6].copy(), _omega(t, self.target.params),
                       t[10:13].copy(), c[0:3].copy(), c[3:6].copy(),
                       _omega(c, rig.chaser_params), spool,
@@ -330,6 +342,12 @@ class CaptureRun:
         self._sensed = (s.steps, sense)
         return sense
 
+    def _pair(self) -> Pair:
+        """The two tethers' ends now (tether.attachments 2)."""
+        rig, x = self.solver.rig, self.solver.x
+        ends = (rig.tether_end_points(x), rig.tether2_end_points(x))
+        return Pair(np.array([e[0] for e in ends]), np.array([e[1] for e in ends]))
+
     @property
     def control_limits(self) -> dict[str, float]:
         """The limits commands are saturated at (a copy; chaser.*, tether.* keys):
@@ -337,10 +355,12 @@ class CaptureRun:
         max_winch_speed_mps, tension_limit_n."""
         return dict(self._limits)
 
-    def command(self, *, force_n=None, torque_nm=None, winch_tension_n=None) -> dict:
+    def command(self, *, force_n=None, torque_nm=None, winch_tension_n=None,
+                winch2_tension_n=None) -> dict:
         """An external command, held until replaced: the chaser's force (N) and torque
         (N m), 3-vectors in the launcher frame at its centre of mass, and the main tether
-        winch's tension setpoint (N; it acts once the winch has taken over from the brake).
+        winch's tension setpoint (N; it acts once the winch has taken over from the brake),
+        with tether.attachments 2 the second tether winch's (`winch2_tension_n`).
         None leaves that part as it is. Past a limit a part is saturated, not refused; returns
         {'force_clipped', 'torque_clipped', 'winch_clipped'} (False for parts not given).
         RunStateError before launch, after the run finished or without a chaser; InputError
@@ -353,6 +373,11 @@ class CaptureRun:
             asked['torque_nm'] = vector('torque_nm', torque_nm)
         if winch_tension_n is not None:
             asked['winch_tension_n'] = scalar('winch_tension_n', winch_tension_n)
+        if winch2_tension_n is not None:
+            if self.solver.rig.tether2 is None:
+                raise RunStateError('cannot command winch2_tension_n: one main tether '
+                                    '(tether.attachments is 1)')
+            asked['winch2_tension_n'] = scalar('winch2_tension_n', winch2_tension_n)
         parts: dict[str, np.ndarray | float] = {}
         clipped = {'force_clipped': False, 'torque_clipped': False, 'winch_clipped': False}
         if 'force_n' in asked:
@@ -364,6 +389,10 @@ class CaptureRun:
         if 'winch_tension_n' in asked:
             parts['winch_tension_n'], clipped['winch_clipped'] = saturate_setpoint(
                 asked['winch_tension_n'], self._limits)
+        if 'winch2_tension_n' in asked:
+            parts['winch2_tension_n'], clip2 = saturate_setpoint(asked['winch2_tension_n'],
+                                                                 self._limits)
+            clipped['winch_clipped'] = clipped['winch_clipped'] or clip2
         self._external.update(parts)
         self._asked.update(asked)
         self._apply_control()
@@ -411,6 +440,14 @@ class CaptureRun:
         return {'tension_n': rig.tether_tension_n, 'paid_out_m': rig.tether_paid_out_m,
                 'paid_out_rate_mps': rig.tether_paid_out_rate_mps, 'mode': rig.winch_mode,
                 'setpoint_n': rig.winch_setpoint_n}
+
+    def tether2_state(self) -> dict | None:
+        """The second main tether now, as `tether_state` (None with one tether)."""
+        rig = self.solver.rig
+        second = rig.tether2_state_now()
+        if second is None:
+            return None
+        return {**second, 'mode': rig.winch_mode}
 
     def line_state(self) -> dict | None:
         """The closing line now: tension_n (at the winches), rest_length_m, closed (None

@@ -293,6 +293,9 @@ def advance_contact(net, state, contact, target, rig, dt, n_steps, time_s, self_
         if rig.tether_on:
             tether_step(state.x, state.v, net.inv_mass, rig.bridle, rig.chaser, rig.attach_body,
                         rig.tether_state, rig.tether_params, dt)
+            if rig.tether2_on:
+                tether_step(state.x, state.v, net.inv_mass, rig.bridle2, rig.chaser,
+                            rig.attach_body2, rig.tether2_state, rig.tether2_params, dt)
             wrench_step(rig.chaser, rig.wrench, dt)
         if self_on:
             if target_on:

@@ -73,9 +73,10 @@ class ClosingLine:
 
 @dataclass(frozen=True)
 class Tether:
-    """The main tether's bridle, parameters and initial state."""
+    """A main tether's bridle, spool point, parameters and initial state."""
 
     bridle: np.ndarray      # (k,) int64 net nodes sharing the pull
+    attach_body: np.ndarray  # (3,) its spool point in the chaser frame
     params: np.ndarray      # (N_TETHER_PARAMS,)
     state0: np.ndarray      # (N_TETHER_STATE,)
     omega_sq: float
@@ -165,17 +166,34 @@ def build_chaser(cfg: Config, model: NetModel) -> Chaser:
     return Chaser(params=params, state0=state, attach_body=0.5 * c.size_m * model.launch_axis)
 
 
-def build_tether(cfg: Config, model: NetModel, chaser: Chaser) -> Tether:
-    """The bridle is every grid node within tether.bridle_radius_m of the net centre in the
-    flat layout; the tether starts paid out to the bridle centroid's stowed distance."""
+def build_tethers(cfg: Config, model: NetModel, chaser: Chaser) -> list[Tether]:
+    """The main tethers: with tether.attachments 1, one from the launcher point to a bridle
+    about the net centre; with 2, one from each spool (tether.spool_spacing_m apart along the
+    chaser's z axis, on its front face) to a bridle about the point of the net's flat layout
+    tether.attachment_spacing_m / 2 from the centre along its width (z) axis, on the same
+    side."""
+    t = cfg.tether
+    centre = model.x_ref[model.centre_node]
+    if t.attachments == 1:
+        return [build_tether(cfg, model, chaser, centre, chaser.attach_body)]
+    z = np.array([0.0, 0.0, 1.0])
+    return [build_tether(cfg, model, chaser, centre + side * 0.5 * t.attachment_spacing_m * z,
+                         chaser.attach_body + side * 0.5 * t.spool_spacing_m * z)
+            for side in (1.0, -1.0)]
+
+
+def build_tether(cfg: Config, model: NetModel, chaser: Chaser, centre: np.ndarray,
+                 attach_body: np.ndarray) -> Tether:
+    """The bridle is every grid node within tether.bridle_radius_m of `centre` in the flat
+    layout; the tether from `attach_body` (chaser frame) starts paid out to the bridle
+    centroid's stowed distance."""
     t = cfg.tether
     nu, nv = model.grid_shape
     grid = np.arange(nu * nv)
-    centre = model.x_ref[model.centre_node]
     near = np.linalg.norm(model.x_ref[grid] - centre, axis=1) <= t.bridle_radius_m + 1e-9
     bridle = grid[near].astype(np.int64)
     ea = t.modulus_pa * _area(t.diameter_m)
-    start = chaser.state0[0:3] + chaser.attach_body
+    start = chaser.state0[0:3] + attach_body
     paid = max(float(np.linalg.norm(model.x0[bridle].mean(axis=0) - start)), 1e-3)
     shortest = min(paid, t.min_length_m)
     bridle_mass = float(model.mass[bridle].sum())
@@ -187,7 +205,8 @@ def build_tether(cfg: Config, model: NetModel, chaser: Chaser) -> Tether:
     params[P_DAMPING] = 2.0 * cfg.solver.damping_ratio * math.sqrt(ea / shortest * bridle_mass)
     state = np.zeros(N_TETHER_STATE)
     state[S_PAID], state[S_MODE] = paid, BRAKE
-    return Tether(bridle=bridle, params=params, state0=state, omega_sq=omega_sq)
+    return Tether(bridle=bridle, attach_body=attach_body, params=params, state0=state,
+                  omega_sq=omega_sq)
 
 
 class Rigging:
@@ -198,10 +217,11 @@ class Rigging:
         self.model = model
         self.line = build_closing_line(cfg, model) if cfg.closing.enabled else None
         self.chaser_model = build_chaser(cfg, model) if cfg.tether.enabled else None
-        self.tether = (build_tether(cfg, model, self.chaser_model) if cfg.tether.enabled
-                       else None)
+        tethers = build_tethers(cfg, model, self.chaser_model) if cfg.tether.enabled else []
+        self.tether = tethers[0] if tethers else None
+        self.tether2 = tethers[1] if len(tethers) > 1 else None  # tether.attachments 2
         self.omega_sq = ((self.line.omega_sq if self.line else 0.0)
-                         + (self.tether.omega_sq if self.tether else 0.0))
+                         + sum(t.omega_sq for t in tethers))
         line, tether, chaser = self.line, self.tether, self.chaser_model
         self.path = line.path if line else np.zeros(1, np.int64)
         self._path_next = np.roll(self.path, -1)  # each path node's successor on the loop
@@ -212,10 +232,15 @@ class Rigging:
         self.chaser = chaser.state0.copy() if chaser else _at_rest()
         self._chaser = target_state(self.chaser)  # its named views (the kernels write them)
         self.chaser_params = chaser.params if chaser else np.ones(N_TPARAMS)
-        self.attach_body = chaser.attach_body if chaser else np.zeros(3)
+        self.attach_body = tether.attach_body if tether else np.zeros(3)
         self.tether_state = tether.state0.copy() if tether else np.zeros(N_TETHER_STATE)
         # the run's own copy: the winch's setpoint changes at run time (set_winch_setpoint)
         self.tether_params = tether.params.copy() if tether else np.ones(N_TETHER_PARAMS)
+        second = self.tether2
+        self.bridle2 = second.bridle if second else None
+        self.attach_body2 = second.attach_body if second else None
+        self.tether2_state = second.state0.copy() if second else None
+        self.tether2_params = second.params.copy() if second else None
         self.wrench = np.zeros(N_WRENCH)  # the chaser's force and torque (tether.W_*)
         self.force_work_j = 0.0
         self._ratio = np.ones(n_path)
@@ -225,7 +250,9 @@ class Rigging:
             line is not None, self.path, line.is_winch if line else np.zeros(1, np.bool_),
             self.line_params, self.line_state, np.zeros(n_path), np.zeros((n_path, 3)),
             self._ratio, np.zeros(n_path), tether is not None, self.bridle, body,
-            self.attach_body, self.tether_state, self.tether_params, self.wrench)
+            self.attach_body, self.tether_state, self.tether_params, self.wrench,
+            second is not None, self.bridle2, self.attach_body2, self.tether2_state,
+            self.tether2_params)
 
     @property
     def present(self) -> bool:
@@ -238,8 +265,10 @@ class Rigging:
         self.line_state[L_ACTIVE] = 1.0
 
     def start_tether_winch(self) -> None:
-        """The spool's brake hands over to the winch's tension control."""
+        """The spools' brakes hand over to the winches' tension control."""
         self.tether_state[S_MODE] = WINCH
+        if self.tether2 is not None:
+            self.tether2_state[S_MODE] = WINCH
 
     def set_wrench(self, force_n: np.ndarray, torque_nm: np.ndarray) -> None:
         """The chaser's external force (N) through its centre and torque (N m), launcher
@@ -250,6 +279,10 @@ class Rigging:
     def set_winch_setpoint(self, tension_n: float) -> None:
         """The main tether winch's tension setpoint (N; it acts in WINCH mode)."""
         self.tether_params[P_SETPOINT] = tension_n
+
+    def set_winch2_setpoint(self, tension_n: float) -> None:
+        """The second tether winch's tension setpoint (N; tether.attachments 2)."""
+        self.tether2_params[P_SETPOINT] = tension_n
 
     def note_thrust_work(self, chaser_before: np.ndarray) -> None:
         """Add the force's work over the last advance (J), from the chaser's displacement."""
@@ -314,8 +347,32 @@ class Rigging:
 
     @property
     def tether_peak_n(self) -> float:
-        """The main tether's largest tension so far (N)."""
+        """The main tether's largest tension so far (N; with two, the larger of both)."""
+        if self.tether2 is not None:
+            return float(max(self.tether_state[S_PEAK], self.tether2_state[S_PEAK]))
         return float(self.tether_state[S_PEAK])
+
+    @property
+    def tether_max_tension_n(self) -> float:
+        """The main tether's tension now (N; with two, the larger)."""
+        if self.tether2 is not None:
+            return float(max(self.tether_state[S_TENSION], self.tether2_state[S_TENSION]))
+        return float(self.tether_state[S_TENSION])
+
+    def tether2_state_now(self) -> dict | None:
+        """The second tether now (None with one): tension_n, paid_out_m, paid_out_rate_mps,
+        setpoint_n, peak_n."""
+        if self.tether2 is None:
+            return None
+        st = self.tether2_state
+        return {'tension_n': float(st[S_TENSION]), 'paid_out_m': float(st[S_PAID]),
+                'paid_out_rate_mps': float(st[S_RATE]),
+                'setpoint_n': float(self.tether2_params[P_SETPOINT]),
+                'peak_n': float(st[S_PEAK])}
+
+    def tether2_end_points(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The second tether's spool point and bridle centroid (attachments 2)."""
+        return _ends(x, self.chaser, self.attach_body2, self.bridle2)
 
     def line_points(self, x: np.ndarray) -> np.ndarray | None:
         """The closing line's path (m, 3), None without a line."""
@@ -347,6 +404,9 @@ class Rigging:
             out.update(tether_tension_n=self.tether_tension_n,
                        tether_paid_out_m=float(self.tether_state[S_PAID]),
                        chaser_distance_m=self.chaser_target_distance(tstate))
+        if self.tether2 is not None:
+            out.update(tether2_tension_n=float(self.tether2_state[S_TENSION]),
+                       tether2_paid_out_m=float(self.tether2_state[S_PAID]))
         return out
 
     def chaser_kinetic_energy(self) -> float:
@@ -372,12 +432,17 @@ class Rigging:
             span = bridle - spool
             total += elastic_energy(math.sqrt(span.dot(span)),  # = norm(span), faster
                                     self.tether_state[S_PAID], self.tether_params[P_EA])
+        if self.tether2 is not None:
+            spool, bridle = self.tether2_end_points(x)
+            total += elastic_energy(float(np.linalg.norm(bridle - spool)),
+                                    self.tether2_state[S_PAID], self.tether2_params[P_EA])
         return total
 
     def work_in(self) -> float:
         """Work done on the system by the winches and the thrust so far (J)."""
+        second = self.tether2_state[S_WINCH_WORK] if self.tether2 is not None else 0.0
         return float(self.line_state[L_WORK] + self.tether_state[S_WINCH_WORK]
-                     + self.force_work_j + self.wrench[W_TORQUE_WORK])
+                     + self.force_work_j + self.wrench[W_TORQUE_WORK] + second)
 
     def momentum(self) -> np.ndarray:
         """The chaser's linear momentum (kg m/s; zero without a tether)."""

@@ -5,8 +5,8 @@ section 13). No I/O.
 angular momentum (the nodes' motion relative to the body is lost: the merge dissipates, it
 never adds energy); `split` gives every node its place in the body's frame and the body's
 velocity field, and the target its own state, with the composite's momenta unchanged (to
-round-off). Asleep, `advance_asleep` steps the composite, the main tether pulling at the
-bridle's body-fixed point and the chaser: the net's elements, the closing line and every
+round-off). Asleep, `advance_asleep` steps the composite, the main tether (each of the two,
+tether.attachments 2) pulling at the bridle's body-fixed point and the chaser: the net's elements, the closing line and every
 contact are out of the solver's work.
 """
 from __future__ import annotations
@@ -44,6 +44,7 @@ class Composite:
     target_body: np.ndarray  # (3,) m, the target's centre in the composite's frame
     target_axes: np.ndarray  # (3, 3) the target's attitude relative to the composite's
     bridle_body: np.ndarray  # (3,) m, the bridle's centroid in the composite's frame
+    bridle2_body: np.ndarray  # (3,) m, the second tether's (= bridle_body with one tether)
 
 
 @njit(cache=True, boundscheck=False)
@@ -87,9 +88,11 @@ def _point_inertia(mass: np.ndarray, arm: np.ndarray) -> np.ndarray:
 
 
 def merge(x: np.ndarray, v: np.ndarray, mass: np.ndarray, tstate: np.ndarray,
-          tparams: np.ndarray, bridle: np.ndarray) -> Composite:
+          tparams: np.ndarray, bridle: np.ndarray,
+          bridle2: np.ndarray | None = None) -> Composite:
     """The composite of the net (positions x, velocities v, masses) and the target (its state
-    and params) with the momenta of both; `bridle` the bridle's nodes."""
+    and params) with the momenta of both; `bridle` the bridle's nodes (`bridle2` the second
+    tether's, if any)."""
     t = target_state(tstate)
     m_t = float(tparams[T_MASS])
     total = m_t + float(mass.sum())
@@ -115,8 +118,10 @@ def merge(x: np.ndarray, v: np.ndarray, mass: np.ndarray, tstate: np.ndarray,
     params[T_MASS], params[T_IX:T_IX + 3] = total, moments
     params[T_MU], params[T_BOUND] = tparams[T_MU], tparams[T_BOUND]
     frame = rotation(body.quaternion)  # the normalised quaternion's matrix, used by split
-    return Composite(state, params, arms @ frame, arm_t @ frame, frame.T @ r_t,
-                     (x[bridle].mean(axis=0) - centre) @ frame)
+    bridle_body = (x[bridle].mean(axis=0) - centre) @ frame
+    return Composite(state, params, arms @ frame, arm_t @ frame, frame.T @ r_t, bridle_body,
+                     bridle_body if bridle2 is None else
+                     (x[bridle2].mean(axis=0) - centre) @ frame)
 
 
 def split(c: Composite, x: np.ndarray, v: np.ndarray, tstate: np.ndarray,
@@ -157,31 +162,42 @@ def bridle_point(c: Composite) -> np.ndarray:
     return body.position + rotation(np.ascontiguousarray(body.quaternion)) @ c.bridle_body
 
 
+@njit(cache=True, boundscheck=False)
+def _pull_at(body, point_body, chaser, attach_body, state, params, dt):
+    """One tether's pull on the composite `body` at its body-fixed point `point_body` and on
+    the chaser (tether.pull_on_chaser), the impulse applied to the composite, reversed."""
+    r = rotation(body.quaternion)
+    arm = r @ point_body
+    w = angular_velocity(inverse_inertia_world(r, body.params), body.angular_momentum)
+    pos, vel = body.position, body.velocity
+    j = pull_on_chaser(
+        pos[0] + arm[0], pos[1] + arm[1], pos[2] + arm[2],
+        vel[0] + w[1] * arm[2] - w[2] * arm[1], vel[1] + w[2] * arm[0] - w[0] * arm[2],
+        vel[2] + w[0] * arm[1] - w[1] * arm[0], chaser, attach_body, state, params, dt)
+    inv_m = 1.0 / body.params[T_MASS]
+    ang = body.angular_momentum
+    for k in range(3):
+        vel[k] -= j[k] * inv_m
+    ang[0] -= arm[1] * j[2] - arm[2] * j[1]
+    ang[1] -= arm[2] * j[0] - arm[0] * j[2]
+    ang[2] -= arm[0] * j[1] - arm[1] * j[0]
+
+
 @njit(cache=True, boundscheck=False, nogil=True)
-def advance_asleep(body, bridle_body, rig, contact, dt, n_steps):
+def advance_asleep(body, bridle_body, bridle2_body, rig, contact, dt, n_steps):
     """`kernels.advance_contact` with the net asleep: per step the tether's pull at the
-    bridle's body-fixed point (after the velocity update, as on the nodes), the chaser's
+    bridle's body-fixed point (after the velocity update, as on the nodes), the second
+    tether's at its bridle's (`bridle2_body`, read when rig.tether2_on), the chaser's
     wrench, then both rigid bodies' update. `body` is the composite (a state.Target); the
     contact's frame ages as awake (its candidate list is judged on waking)."""
     for _ in range(n_steps):
         contact.frame_elapsed_s += dt
         if rig.tether_on:
-            r = rotation(body.quaternion)
-            arm = r @ bridle_body
-            w = angular_velocity(inverse_inertia_world(r, body.params), body.angular_momentum)
-            pos, vel = body.position, body.velocity
-            j = pull_on_chaser(
-                pos[0] + arm[0], pos[1] + arm[1], pos[2] + arm[2],
-                vel[0] + w[1] * arm[2] - w[2] * arm[1], vel[1] + w[2] * arm[0] - w[0] * arm[2],
-                vel[2] + w[0] * arm[1] - w[1] * arm[0], rig.chaser, rig.attach_body,
-                rig.tether_state, rig.tether_params, dt)
-            inv_m = 1.0 / body.params[T_MASS]
-            ang = body.angular_momentum
-            for k in range(3):
-                vel[k] -= j[k] * inv_m
-            ang[0] -= arm[1] * j[2] - arm[2] * j[1]
-            ang[1] -= arm[2] * j[0] - arm[0] * j[2]
-            ang[2] -= arm[0] * j[1] - arm[1] * j[0]
+            _pull_at(body, bridle_body, rig.chaser, rig.attach_body, rig.tether_state,
+                     rig.tether_params, dt)
+            if rig.tether2_on:
+                _pull_at(body, bridle2_body, rig.chaser, rig.attach_body2, rig.tether2_state,
+                         rig.tether2_params, dt)
             wrench_step(rig.chaser, rig.wrench, dt)
         integrate_target(body, dt)
         if rig.tether_on:

@@ -204,16 +204,16 @@ class Solver:
             return
         attach = rig.tether_end_points(self.x)[0]
         if sleep.asleep:
-            cause = sleep.wake_cause(rig.tether_tension_n, attach)
+            cause = sleep.wake_cause(rig.tether_max_tension_n, attach)
             if cause is not None:
                 self.wake_net(cause)
             return
         nodes_body = ((self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
             self.tstate[6:10])) if sleep.judging(self.time_s) else None)  # once a hold
         if sleep.quiet(self.time_s, nodes_body, self._touching(sleep.hold_s),
-                       rig.tether_tension_n):
+                       rig.tether_max_tension_n):
             composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
-                              rig.bridle)
+                              rig.bridle, rig.bridle2 if rig.tether2 is not None else None)
             sleep.fall_asleep(composite, attach)
             self._asleep = Target(*target_state(composite.state), composite.params,
                                   np.zeros((0, N_BOX)), new_events())
@@ -232,7 +232,8 @@ class Solver:
         """Step the composite, then write the nodes and the target from it; the body
         contact the net had at sleep lasts."""
         sleep, events = self.net_sleep, self.events
-        advance_asleep(self._asleep, sleep.composite.bridle_body, self.rig.container,
+        advance_asleep(self._asleep, sleep.composite.bridle_body,
+                       sleep.composite.bridle2_body, self.rig.container,
                        self._contact, self.dt_s, n_steps)
         split(sleep.composite, self.x, self.v, self.tstate, self.tparams)
         sleep.asleep_s += n_steps * self.dt_s

@@ -200,22 +200,30 @@ class Rig(structref.StructRefProxy):
 
     def __new__(cls, line_on, path, is_winch, line_params, line_state, seg_len, seg_dir, ratio,
                 seg_tension, tether_on, bridle, chaser, attach_body, tether_state,
-                tether_params, wrench):
+                tether_params, wrench, tether2_on=False, bridle2=None, attach_body2=None,
+                tether2_state=None, tether2_params=None):
         """line_on: a closing line; path (m,) int64 node indices of its loop, is_winch (m,)
         bool, line_params (rigging.N_LINE_PARAMS,), line_state (rigging.N_LINE_STATE,);
         seg_len (m,), seg_dir (m, 3), ratio (m,), seg_tension (m,) its per-segment scratch.
         tether_on: a main tether; bridle (k,) int64 nodes sharing its pull; chaser (Target)
         the chaser's rigid body; attach_body (3,) m the spool point in the chaser's frame;
         tether_state (tether.N_TETHER_STATE,), tether_params (tether.N_TETHER_PARAMS,);
-        wrench (tether.N_WRENCH,): the chaser's external force and torque."""
+        wrench (tether.N_WRENCH,): the chaser's external force and torque. tether2_on: a
+        second main tether (tether.attachments 2), its bridle2, attach_body2, tether2_state
+        and tether2_params as the first's (copies of the first's arrays when off, unused)."""
+        if not tether2_on:
+            bridle2, attach_body2 = bridle, attach_body
+            tether2_state, tether2_params = tether_state.copy(), tether_params.copy()
         return _new_rig(bool(line_on), path, is_winch, line_params, line_state, seg_len,
                         seg_dir, ratio, seg_tension, bool(tether_on), bridle, chaser,
-                        attach_body, tether_state, tether_params, wrench)
+                        attach_body, tether_state, tether_params, wrench, bool(tether2_on),
+                        bridle2, attach_body2, tether2_state, tether2_params)
 
 
 _define(Rig, RigType, ('line_on', 'path', 'is_winch', 'line_params', 'line_state', 'seg_len',
                        'seg_dir', 'ratio', 'seg_tension', 'tether_on', 'bridle', 'chaser',
-                       'attach_body', 'tether_state', 'tether_params', 'wrench'))
+                       'attach_body', 'tether_state', 'tether_params', 'wrench', 'tether2_on',
+                       'bridle2', 'attach_body2', 'tether2_state', 'tether2_params'))
 
 
 @njit(cache=True)

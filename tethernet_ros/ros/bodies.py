@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.interface import CLOSING_LINE_JOINT, FRAME_ID, TETHER_JOINT
+from tethernet_ros.interface import CLOSING_LINE_JOINT, FRAME_ID, TETHER2_JOINT, TETHER_JOINT
 from tethernet_ros.physics.target import T_IX, T_IY, T_IZ, rotation
 from tethernet_ros.ros import cdr
 
@@ -50,10 +50,16 @@ def odometry(body: BodyState, time_s: float, child_frame_id: str) -> bytes:
 
 
 def tether_state(time_s: float, paid_out_m: float, paid_out_rate_mps: float,
-                 tension_n: float) -> bytes:
-    """The main tether as a prismatic joint (sensor_msgs/JointState, serialised)."""
-    return cdr.joint_state(cdr.stamp(time_s), FRAME_ID, [TETHER_JOINT], [paid_out_m],
-                           [paid_out_rate_mps], [tension_n])
+                 tension_n: float, second: tuple[float, float, float] | None = None) -> bytes:
+    """The main tether as a prismatic joint (sensor_msgs/JointState, serialised); with
+    `second` (paid out m, its rate m/s, tension N; tether.attachments 2) the second main
+    tether as a second joint, TETHER2_JOINT."""
+    if second is None:
+        return cdr.joint_state(cdr.stamp(time_s), FRAME_ID, [TETHER_JOINT], [paid_out_m],
+                               [paid_out_rate_mps], [tension_n])
+    return cdr.joint_state(cdr.stamp(time_s), FRAME_ID, [TETHER_JOINT, TETHER2_JOINT],
+                           [paid_out_m, second[0]], [paid_out_rate_mps, second[1]],
+                           [tension_n, second[2]])
 
 
 def closing_line_state(time_s: float, rest_length_m: float, rest_rate_mps: float,

@@ -3,7 +3,8 @@
 Two commands, each held until replaced (docs/gnc.md, "Commands"):
 - the chaser's wrench: force (N) and torque (N m) in frame `launcher` or in the chaser's
   body axes (`chaser`, rotated with the chaser's attitude at every control period);
-- the main tether winch's tension setpoint (N).
+- the main tether winch's tension setpoint (N); with tether.attachments 2 the second
+  tether winch's, a command of its own (held and timed out apart).
 A command with a NaN or infinite value, an unknown frame, or one that arrives while the run
 does not take commands (before launch, after its end) is refused and counted; the run is
 left as it was. Values beyond the limits are saturated by the run (CaptureRun.command) and
@@ -37,6 +38,7 @@ class _Held:
     winch_n: float | None
     frame: str
     received_s: float
+    second: bool = False  # the winch setpoint is the second tether's
 
 
 class Commands:
@@ -47,6 +49,7 @@ class Commands:
         self._mission_setpoint_n = mission_setpoint_n
         self._wrench: _Held | None = None
         self._winch: _Held | None = None
+        self._winch2: _Held | None = None
         self.last_rejection = ''
 
     @property
@@ -75,16 +78,20 @@ class Commands:
             self._wrench = held
         return why
 
-    def winch(self, run, tension_n: float) -> str:
-        """A winch tension setpoint received now; '' if taken, else why it was refused."""
+    def winch(self, run, tension_n: float, *, second: bool = False) -> str:
+        """A winch tension setpoint received now (`second`: the second tether's); '' if
+        taken, else why it was refused."""
         self.counts['winch_received'] += 1
         if not math.isfinite(tension_n):
             return self._reject('rejected_not_finite',
                                 f'winch command refused: not finite ({tension_n})')
-        held = _Held(None, None, float(tension_n), FRAME_ID, run.time_s)
+        held = _Held(None, None, float(tension_n), FRAME_ID, run.time_s, second)
         why = self._send(run, held, None)
         if not why:
-            self._winch = held
+            if second:
+                self._winch2 = held
+            else:
+                self._winch = held
         return why
 
     def _send(self, run, held: _Held, chaser_rotation: np.ndarray | None) -> str:
@@ -102,12 +109,13 @@ class Commands:
     def update(self, run, timeout_s: float, fallback: str, chaser_rotation: np.ndarray) -> None:
         """At a control period: time out stale commands, re-resolve a body-frame wrench."""
         now = run.time_s
-        stale = [h for h in (self._wrench, self._winch)
+        stale = [h for h in (self._wrench, self._winch, self._winch2)
                  if h is not None and now - h.received_s > timeout_s + 1e-12]
         if stale:
             self.counts['timed_out'] += len(stale)
             self._wrench = None if self._wrench in stale else self._wrench
             self._winch = None if self._winch in stale else self._winch
+            self._winch2 = None if self._winch2 in stale else self._winch2
             self._fall_back(run, fallback, chaser_rotation, stale)
         elif self._wrench is not None and self._wrench.frame == CHASER_FRAME:
             run.command(**_arguments(self._wrench, chaser_rotation))
@@ -116,14 +124,15 @@ class Commands:
                    stale: list[_Held]) -> None:
         if fallback == BUILTIN:
             run.release_command()  # both parts; a part still fresh is sent again
-            for held in (self._wrench, self._winch):
+            for held in (self._wrench, self._winch, self._winch2):
                 if held is not None:
                     run.command(**_arguments(held, chaser_rotation))
             return
         zero: dict = {}
         for held in stale:
             if held.winch_n is not None:
-                zero['winch_tension_n'] = self._mission_setpoint_n
+                zero['winch2_tension_n' if held.second else 'winch_tension_n'] = (
+                    self._mission_setpoint_n)
             else:
                 zero.update(force_n=np.zeros(3), torque_nm=np.zeros(3))
         run.command(**zero)
@@ -132,7 +141,7 @@ class Commands:
 def _arguments(held: _Held, chaser_rotation: np.ndarray | None) -> dict:
     """CaptureRun.command's keyword arguments for a held command, in the launcher frame."""
     if held.winch_n is not None:
-        return {'winch_tension_n': held.winch_n}
+        return {'winch2_tension_n' if held.second else 'winch_tension_n': held.winch_n}
     if held.frame == CHASER_FRAME:
         return {'force_n': chaser_rotation @ held.force, 'torque_nm': chaser_rotation @ held.torque}
     return {'force_n': held.force, 'torque_nm': held.torque}

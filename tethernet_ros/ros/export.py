@@ -136,10 +136,11 @@ def _frame_state(result: RunResult):
     target = build_target(result.config) if result.target_states is not None else None
     chaser_params = Rigging(result.config, result.model).chaser_params
     rig = result.rig_history or []
-    paid, rest = (np.array([r.get(key, np.nan) for r in rig]) for key in (
-        'tether_paid_out_m', 'closing_rest_length_m'))
-    paid_rate, rest_rate = (np.gradient(v, result.time_s) if len(v) > 1 else np.zeros_like(v)
-                            for v in (paid, rest))
+    paid, rest, paid2 = (np.array([r.get(key, np.nan) for r in rig]) for key in (
+        'tether_paid_out_m', 'closing_rest_length_m', 'tether2_paid_out_m'))
+    paid_rate, rest_rate, paid2_rate = (
+        np.gradient(v, result.time_s) if len(v) > 1 else np.zeros_like(v)
+        for v in (paid, rest, paid2))
 
     def at(k: int) -> list[tuple[str, str, bytes]]:
         t, out = float(result.time_s[k]), []
@@ -152,8 +153,10 @@ def _frame_state(result: RunResult):
             out.append((names.CHASER_ODOM, ros_messages.ODOMETRY,
                         bodies.odometry(body, t, names.CHASER_FRAME)))
         if rig and 'tether_paid_out_m' in rig[k]:
+            second = ((paid2[k], paid2_rate[k], rig[k]['tether2_tension_n'])
+                      if 'tether2_paid_out_m' in rig[k] else None)
             out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, bodies.tether_state(
-                t, paid[k], paid_rate[k], rig[k]['tether_tension_n'])))
+                t, paid[k], paid_rate[k], rig[k]['tether_tension_n'], second)))
         if result.control_history and result.control_history[k] is not None:
             out.append((names.CONTROL_STATE, ros_messages.JOINT_STATE, serialize_message(
                 ros_messages.metrics(result.control_history[k], t, names.CONTROL_NAMES))))

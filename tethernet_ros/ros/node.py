@@ -79,7 +79,8 @@ class CaptureNode(Stepping, Publishing, Node):
             self.create_subscription(kind, name, callback, RELIABLE, raw=True,
                                      callback_group=intake_group)
             for kind, name, callback in ((WrenchStamped, names.CHASER_WRENCH, self._on_wrench),
-                                         (Float64, names.WINCH_TENSION, self._on_winch))]
+                                         (Float64, names.WINCH_TENSION, self._on_winch),
+                                         (Float64, names.WINCH2_TENSION, self._on_winch2))]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.log: RunLog | None = None
         self.live = self._start_live(self.cfg)
@@ -215,6 +216,9 @@ class CaptureNode(Stepping, Publishing, Node):
     def _on_winch(self, data: bytes) -> None:
         self._queue(names.WINCH_TENSION, data)
 
+    def _on_winch2(self, data: bytes) -> None:
+        self._queue(names.WINCH2_TENSION, data)
+
     def _queue(self, topic: str, data: bytes) -> None:
         """A command received: queued under a lock of its own (never the run's, which a tick
         holds), taken at the next control period or tick, or by a lockstep `~/step`."""
@@ -237,7 +241,8 @@ class CaptureNode(Stepping, Publishing, Node):
             else:
                 self._log_command(topic, 'std_msgs/msg/Float64', data)
                 self._refused(self.commands.winch(self.run,
-                                                  deserialize_message(data, Float64).data))
+                                                  deserialize_message(data, Float64).data,
+                                                  second=topic == names.WINCH2_TENSION))
 
     def _refused(self, why: str) -> None:
         if why:

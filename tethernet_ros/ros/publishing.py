@@ -227,9 +227,11 @@ class Publishing:
         if rig.tether is not None:
             frames.append(self._publish_odometry(self.pub_chaser_odom, rig.chaser,
                                                  rig.chaser_params, t, names.CHASER_FRAME))
-            tether = run.tether_state()
+            tether, second = run.tether_state(), run.tether2_state()
             self._emit_serialised(self.pub_tether, bodies.tether_state(
-                t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n']),
+                t, tether['paid_out_m'], tether['paid_out_rate_mps'], tether['tension_n'],
+                None if second is None else (second['paid_out_m'], second['paid_out_rate_mps'],
+                                             second['tension_n'])),
                 ros_messages.JOINT_STATE)
         if (control := run.control_state()) is not None:
             self._emit(self.pub_control, ros_messages.metrics(control, t, names.CONTROL_NAMES))
