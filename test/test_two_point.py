@@ -17,7 +17,6 @@ from tethernet_ros.physics.state import ContactState, Rig, Target
 from tethernet_ros.physics.target import (
     N_BOX,
     N_EVENTS,
-    N_TPARAMS,
     STATE_SIZE,
     T_IX,
     T_MASS,

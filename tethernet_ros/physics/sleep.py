@@ -6,8 +6,8 @@ angular momentum (the nodes' motion relative to the body is lost: the merge diss
 never adds energy); `split` gives every node its place in the body's frame and the body's
 velocity field, and the target its own state, with the composite's momenta unchanged (to
 round-off). Asleep, `advance_asleep` steps the composite, the main tether (each of the two,
-tether.attachments 2) pulling at the bridle's body-fixed point and the chaser: the net's elements, the closing line and every
-contact are out of the solver's work.
+tether.attachments 2) pulling at the bridle's body-fixed point and the chaser: the net's
+elements, the closing line and every contact are out of the solver's work.
 """
 from __future__ import annotations
 
