@@ -230,3 +230,29 @@ def test_the_second_setpoint_is_saturated_and_routed_to_its_own_winch():
     assert commands.winch(run, 7.0, second=True) == ''
     assert commands.winch(run, 6.0) == ''
     assert run.sent == [{'winch2_tension_n': 7.0}, {'winch_tension_n': 6.0}]
+
+
+def test_the_second_winch_is_commanded_and_read_through_the_run():
+    from tethernet_ros.capture.run import CaptureRun, RunStateError
+    one = CaptureRun(_cfg('solver.duration_s=1'))
+    one.launch()
+    with pytest.raises(RunStateError, match='tether.attachments'):  # the control
+        one.command(winch2_tension_n=5.0)
+    assert one.tether2_state() is None
+    run = CaptureRun(_cfg('solver.duration_s=1', 'tether.attachments=2'))
+    run.launch()
+    clipped = run.command(winch_tension_n=6.0, winch2_tension_n=1e6)
+    assert clipped['winch_clipped']
+    assert run.tether_state()['setpoint_n'] == 6.0
+    assert run.tether2_state()['setpoint_n'] == run.control_limits['winch_setpoint_max_n']
+
+
+def test_the_tether_state_message_carries_both_tethers():
+    from tethernet_ros.interface import TETHER2_JOINT, TETHER_JOINT
+    from tethernet_ros.logs.decode import joint_state
+    from tethernet_ros.ros.bodies import tether_state
+    both = joint_state(tether_state(1.5, 30.0, -0.1, 12.0, (31.0, 0.2, 9.0)))
+    assert both.name == [TETHER_JOINT, TETHER2_JOINT]
+    assert both.position.tolist() == [30.0, 31.0] and both.effort.tolist() == [12.0, 9.0]
+    assert both.velocity.tolist() == [-0.1, 0.2]
+    assert joint_state(tether_state(1.5, 30.0, -0.1, 12.0)).name == [TETHER_JOINT]
