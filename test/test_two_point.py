@@ -35,6 +35,7 @@ from tethernet_ros.physics.tether import (
     P_LIMIT,
     S_MODE,
     S_PAID,
+    S_PEAK,
     elastic_energy,
 )
 from tethernet_ros.ros.commands import Commands
@@ -256,3 +257,32 @@ def test_the_tether_state_message_carries_both_tethers():
     assert both.position.tolist() == [30.0, 31.0] and both.effort.tolist() == [12.0, 9.0]
     assert both.velocity.tolist() == [-0.1, 0.2]
     assert joint_state(tether_state(1.5, 30.0, -0.1, 12.0)).name == [TETHER_JOINT]
+
+
+def _drift_3s(attachments: int) -> tuple[float, float, float]:
+    """Launch, wrap and the closing's start (3 s, no thrust): the drift of the linear and
+    angular momentum of chaser, net and target, and the smallest peak tension of the
+    tethers."""
+    from tethernet_ros.capture.run import CaptureRun
+    run = CaptureRun(_cfg('solver.duration_s=3', 'towing.force_n=0',
+                          f'tether.attachments={attachments}'))
+    run.launch()
+    s = run.solver
+    p0, h0 = s.momentum(), s.angular_momentum()
+    while not run.finished:
+        run.advance(run.stride)
+    assert run.closing_start_s is not None
+    second = s.rig.tether2_state_now()
+    peak = min(s.rig.tether_state[S_PEAK], second['peak_n'] if second else np.inf)
+    return (float(np.linalg.norm(s.momentum() - p0)),
+            float(np.linalg.norm(s.angular_momentum() - h0)), float(peak))
+
+
+def test_two_tethers_keep_the_momentum_of_chaser_net_and_target_awake():
+    """The awake solver with both tethers pulling (the brakes paying out): the momenta drift
+    no more than with one tether (contact round-off: about 1e-3 kg m^2/s of 262 in both)."""
+    p1, h1, _ = _drift_3s(1)
+    p2, h2, peak = _drift_3s(2)
+    assert peak > 0.0  # both tethers pulled
+    assert p2 < 1e-10 and p1 < 1e-10
+    assert h2 < 3.0 * h1 + 1e-9 and h2 < 1e-5 * 262.0
