@@ -188,7 +188,8 @@ class TetherConfig:
     bridle_radius_m: float = spec(1.6, 0.0, 10.0, 'bridle: the net grid nodes within this '
                                   'distance of the net centre share the pull')
     brake_force_n: float = spec(0.5, 0.0, 1e4, 'spool brake during deployment: the tether pays '
-                                'out whenever its tension would exceed this')
+                                'out whenever its tension would exceed this (attachments 2: '
+                                'each spool half of it)')
     tension_limit_n: float = spec(30.0, 0.01, 1e5, 'winch tension limit: above it the winch '
                                   'pays out (slips), dissipating the excess')
     tension_setpoint_n: float = spec(10.0, 0.01, 1e5, 'winch tension control: reel in below '

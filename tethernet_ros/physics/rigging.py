@@ -171,15 +171,19 @@ def build_tethers(cfg: Config, model: NetModel, chaser: Chaser) -> list[Tether]:
     about the net centre; with 2, one from each spool (tether.spool_spacing_m apart along the
     chaser's z axis, on its front face) to a bridle about the point of the net's flat layout
     tether.attachment_spacing_m / 2 from the centre along its width (z) axis, on the same
-    side."""
+    side; each spool brakes at half tether.brake_force_n (the pair holds the net in flight
+    as the one tether does)."""
     t = cfg.tether
     centre = model.x_ref[model.centre_node]
     if t.attachments == 1:
         return [build_tether(cfg, model, chaser, centre, chaser.attach_body)]
     z = np.array([0.0, 0.0, 1.0])
-    return [build_tether(cfg, model, chaser, centre + side * 0.5 * t.attachment_spacing_m * z,
-                         chaser.attach_body + side * 0.5 * t.spool_spacing_m * z)
-            for side in (1.0, -1.0)]
+    tethers = [build_tether(cfg, model, chaser, centre + side * 0.5 * t.attachment_spacing_m * z,
+                            chaser.attach_body + side * 0.5 * t.spool_spacing_m * z)
+               for side in (1.0, -1.0)]
+    for tether in tethers:
+        tether.params[P_BRAKE] = 0.5 * t.brake_force_n
+    return tethers
 
 
 def build_tether(cfg: Config, model: NetModel, chaser: Chaser, centre: np.ndarray,
