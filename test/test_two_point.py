@@ -65,6 +65,9 @@ def test_two_attachments_build_two_tethers_their_spacings_apart():
     assert np.allclose(pair.attach_body - pair.attach_body2,
                        [0.0, 0.0, two.tether.spool_spacing_m])
     assert np.allclose(0.5 * (pair.attach_body + pair.attach_body2), single.attach_body)
+    # the pair's brakes hold the net in flight as the one tether's does
+    assert pair.tether_params[P_BRAKE] == pair.tether2_params[P_BRAKE] == 0.5 * (
+        single.tether_params[P_BRAKE])
     with pytest.raises(ConfigError, match='tether.attachments'):
         _cfg('tether.attachments=3')
 
