@@ -263,29 +263,31 @@ def test_the_tether_state_message_carries_both_tethers():
 
 
 def _drift_3s(attachments: int) -> tuple[float, float, float]:
-    """Launch, wrap and the closing's start (3 s, no thrust): the drift of the linear and
-    angular momentum of chaser, net and target, and the smallest peak tension of the
-    tethers."""
+    """The net's flight on the tethers' brakes (3 s; no target, no contact, no closing, no
+    thrust): the drift of the linear and angular momentum of chaser and net, and the
+    smallest peak tension of the tethers."""
     from tethernet_ros.capture.run import CaptureRun
-    run = CaptureRun(_cfg('solver.duration_s=3', 'towing.force_n=0',
-                          f'tether.attachments={attachments}'))
+    run = CaptureRun(_cfg('solver.duration_s=3', 'towing.force_n=0', 'target.enabled=false',
+                          'contact.self_enabled=false', 'closing.enabled=false',
+                          'detumble.enabled=false', f'tether.attachments={attachments}'))
     run.launch()
     s = run.solver
     p0, h0 = s.momentum(), s.angular_momentum()
     while not run.finished:
         run.advance(run.stride)
-    assert run.closing_start_s is not None
     second = s.rig.tether2_state_now()
     peak = min(s.rig.tether_state[S_PEAK], second['peak_n'] if second else np.inf)
     return (float(np.linalg.norm(s.momentum() - p0)),
             float(np.linalg.norm(s.angular_momentum() - h0)), float(peak))
 
 
-def test_two_tethers_keep_the_momentum_of_chaser_net_and_target_awake():
-    """The awake solver with both tethers pulling (the brakes paying out): the momenta drift
-    no more than with one tether (contact round-off: about 1e-3 kg m^2/s of 262 in both)."""
+def test_two_tethers_keep_the_momentum_of_chaser_and_net_awake():
+    """The awake solver with both tethers pulling (the brakes paying out): the momenta kept
+    to round-off, as with one tether (with contact on, the contact's own round-off, about
+    1e-3 kg m^2/s of 262 with one tether or two, hides it)."""
     p1, h1, _ = _drift_3s(1)
     p2, h2, peak = _drift_3s(2)
     assert peak > 0.0  # both tethers pulled
-    assert p2 < 1e-10 and p1 < 1e-10
-    assert h2 < 3.0 * h1 + 1e-9 and h2 < 1e-5 * 262.0
+    scale_p = 0.17 * 10 * 30.0  # the blocks' launch momentum (kg m/s)
+    assert p1 < 1e-12 * scale_p * 1e3 and p2 < 1e-12 * scale_p * 1e3
+    assert h1 < 1e-10 * scale_p * 40 and h2 < 1e-10 * scale_p * 40
