@@ -30,7 +30,8 @@ from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros import bodies
 from tethernet_ros.ros import messages as ros_messages
 
-RATE_KEYS = ('tether_paid_out_m', 'closing_rest_length_m')  # the lines' rates are of these
+RATE_KEYS = ('tether_paid_out_m', 'closing_rest_length_m',  # the lines' rates are of these
+             'tether2_paid_out_m')
 
 
 def simulate_logged(run: CaptureRun, bag: Path, *, progress: Progress | None = None,
@@ -188,7 +189,10 @@ class RunExport:
         if rig is not None and 'tether_paid_out_m' in rig:
             out.append((names.TETHER_STATE, ros_messages.JOINT_STATE, lambda rates: (
                 bodies.tether_state(t, rig['tether_paid_out_m'], rates[0],
-                                    rig['tether_tension_n']))))
+                                    rig['tether_tension_n'],
+                                    (rig['tether2_paid_out_m'], rates[2],
+                                     rig['tether2_tension_n'])
+                                    if 'tether2_paid_out_m' in rig else None))))
         if f.control is not None:
             out.append((names.CONTROL_STATE, ros_messages.JOINT_STATE,
                         ros_messages.metrics(f.control, t, names.CONTROL_NAMES)))
