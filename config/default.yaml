@@ -123,6 +123,7 @@ tethernet_capture:
       wake_angle_deg: 45.0
     detumble:
       enabled: true
+      law: damping
       done_rate_deg_s: 0.0
       mean_tension_n: 15.5
       tension_swing_n: 14.0
@@ -131,6 +132,8 @@ tethernet_capture:
       hold_damping_per_s: 0.15
       attitude_gain_per_s2: 0.05
       attitude_damping_per_s: 0.5
+      lever_offset_m: 6.0
+      lever_rate_deg_s: 2.0
     environment:
       gravity_mps2: 0.0
       elevation_deg: 90.0

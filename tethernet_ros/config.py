@@ -250,6 +250,10 @@ class DetumbleConfig:
     enabled: bool = spec(True, doc='fly the chaser and the winch to bring the target to rest '
                          '(needs closing.enabled and tether.enabled); false: the towing '
                          'schedule')
+    law: str = spec('damping', doc='damping: the winch damps the swing, the chaser holds the '
+                    'line in the plane normal to the angular momentum H; lever: the same, the '
+                    'chaser also moved off the line so the pull has a lever arm against H '
+                    '(docs/gnc.md)', choices=('damping', 'lever'))
     done_rate_deg_s: float = spec(0.0, 0.0, 360.0, 'detumbled: the largest rate over 10 s '
                                   'stays below this; 0 = 10 % of target.spin_rate_deg_s')
     mean_tension_n: float = spec(15.5, 0.01, 1e5, 'winch setpoint about which the tension '
@@ -266,6 +270,10 @@ class DetumbleConfig:
                                        'spool face toward the bridle')
     attitude_damping_per_s: float = spec(0.5, 0.0, 10.0, 'PD damping of the chaser\'s '
                                          'rotation')
+    lever_offset_m: float = spec(6.0, 0.0, 30.0, 'lever: the chaser\'s largest offset across '
+                                 'the line, along -(H x r) (r: centre to bridle)')
+    lever_rate_deg_s: float = spec(2.0, 0.0, 360.0, 'lever: the target\'s rate from which the '
+                                   'offset is full (below it: proportional); 0: always full')
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tethernet_ros.capture.command import Command
-from tethernet_ros.config import Config
+from tethernet_ros.config import Config, DetumbleConfig
 
 ENVELOPE_S = 10.0  # residual_rate_deg_s, axial_rate_deg_s: the largest over this last span
 SHARES_EVERY_S = 1.0  # the outcome's series of the momentum shares (the bag: every instant)
@@ -92,6 +92,8 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
     e_ref = e_sep - float(e_sep @ h_hat) * h_hat
     e_ref = e_ref / n if (n := float(_norm(e_ref))) > 1e-9 else e_sep
     wanted = separation_ref_m * e_ref
+    if d.law == 'lever':
+        wanted = wanted + lever_offset_m(s, e_sep, h_hat, d)
     m_c = s.chaser_mass_kg
     force = ((1.0 + m_c / s.target_mass_kg) * d.mean_tension_n * e_sep
              - m_c * (d.hold_gain_per_s2 * (rel - wanted) + d.hold_damping_per_s * rel_v))
@@ -101,6 +103,25 @@ def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
     torque = inertia * (d.attitude_gain_per_s2 * _cross(s.spool_axis, -u)
                         - d.attitude_damping_per_s * s.chaser_omega_rad_s)
     return Command(force, torque, setpoint)
+
+
+def lever_offset_m(s: Sense, e_sep: np.ndarray, h_hat: np.ndarray, d: DetumbleConfig
+                   ) -> np.ndarray:
+    """The lever law's offset of the chaser across the line (m), at most d.lever_offset_m:
+    toward where the centre-to-bridle axis a points (the body's hanging line, so the pull
+    does not turn the body back), plus f d.lever_offset_m along -(h x a), where the torque
+    T r x u has the largest component against H (H . (r x u) = u . (H x r)); f = |omega| /
+    lever_rate_deg_s, at most 1. Both parts across e_sep (the chaser's direction from the
+    target)."""
+    a = _bridle_axis(s)
+    rate = float(_norm(s.target_omega_rad_s))
+    full = math.radians(d.lever_rate_deg_s)
+    f = min(1.0, rate / full) if full > 0.0 else 1.0
+    distance = _norm(s.chaser_position_m - s.target_position_m)
+    lever = distance * a - f * d.lever_offset_m * _cross(h_hat, a)
+    lever = lever - float(lever @ e_sep) * e_sep
+    size = float(_norm(lever))
+    return lever * (d.lever_offset_m / size) if size > d.lever_offset_m else lever
 
 
 def _bridle_axis(s: Sense) -> np.ndarray:
