@@ -8,6 +8,8 @@ processes (the machine is shared), run under `nice`.
 
     nice -n 5 .venv/bin/python bench/detumble.py                   # acceptance: 180 s, seeds 0-7
     nice -n 5 .venv/bin/python bench/detumble.py --table           # + the robustness cases
+    nice -n 5 .venv/bin/python bench/detumble.py --law lever --seeds $(seq 0 15) --processes 1 \
+        --out bench/results/detumble_lever.json                   # the lever law (issue 28)
     .venv/bin/python bench/detumble.py --cases base --seeds 0 1 --duration 60 --set k=v
 """
 from __future__ import annotations
@@ -57,7 +59,8 @@ def one(job: tuple[str, list[str], int, float]) -> dict:
     window = (t >= 50.0) & (t <= 60.0)
     return {'case': case, 'seed': seed, 'state': run.state, 'result': out['result'],
             'wing_strike': out['wing_strike'],
-            'residual_rate_deg_s': out['residual_rate_deg_s'],
+            'law': cfg.detumble.law, 'residual_rate_deg_s': out['residual_rate_deg_s'],
+            'axial_rate_deg_s': out.get('axial_rate_deg_s'),
             'rate_50_60_deg_s': float(rate[window].max()) if window.any() else None,
             'detumbled_s': out['detumbled_s'],
             'closest_approach_m': out.get('closest_approach_m'),
@@ -82,6 +85,8 @@ def summary(rows: list[dict]) -> dict:
             'wing_strikes': sum(bool(r['wing_strike']) for r in rows),
             'residual_rate_deg_s_max': max(r['residual_rate_deg_s'] for r in rows),
             'residual_rate_deg_s_median': med('residual_rate_deg_s'),
+            'residual_rate_deg_s_p90': float(np.percentile([r['residual_rate_deg_s']
+                                                            for r in rows], 90)),
             'rate_50_60_deg_s_max': max((r['rate_50_60_deg_s'] or 0.0) for r in rows),
             'detumbled_s_median': med('detumbled_s'),
             'detumbled_runs': sum(r['detumbled_s'] is not None for r in rows),
@@ -98,11 +103,15 @@ def main(argv=None) -> int:
     ap.add_argument('--cases', nargs='*', default=None, help=f'of: {", ".join(CASES)}')
     ap.add_argument('--seeds', nargs='*', type=int, default=list(range(8)))
     ap.add_argument('--duration', type=float, default=180.0)
+    ap.add_argument('--law', choices=('damping', 'lever'), default=None,
+                    help='detumble.law for every case (default: the mission\'s, damping)')
     ap.add_argument('--set', action='append', default=[], help='an extra override key=value')
     ap.add_argument('--processes', type=int, default=2)
     ap.add_argument('--out', type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     cases = args.cases or (TABLE if args.table else ['base'])
+    if args.law:
+        args.set = [f'detumble.law={args.law}', *args.set]
     jobs = [(c, [*CASES[c], *args.set], s, args.duration) for c in cases for s in args.seeds]
     start = time.perf_counter()
     with get_context('spawn').Pool(min(2, args.processes)) as pool:

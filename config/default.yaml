@@ -132,7 +132,7 @@ tethernet_capture:
       hold_damping_per_s: 0.15
       attitude_gain_per_s2: 0.05
       attitude_damping_per_s: 0.5
-      lever_offset_m: 6.0
+      lever_offset_m: 10.0
       lever_rate_deg_s: 2.0
     environment:
       gravity_mps2: 0.0

@@ -283,16 +283,17 @@ def test_the_lever_law_moves_the_chaser_across_the_line_against_the_momentum():
     lever law wants the chaser lever_offset_m (6 m) along -(h x r_hat) = +y, so at y = 0 the
     PD pulls it there: m_c k 6 = 500 0.01 6 = 30 N along +y. There the line u tilts toward
     +y and the tether's torque T r x u points along -z: against H; the lever law holds the
-    chaser there (its pull toward the bridle axis, 6 m back, balances the lever's; the
-    damping law holds any point of the plane normal to H)."""
+    chaser there (its pull toward the bridle axis, 10 m back, balances the lever's to
+    L (1 - cos psi) = 0.32 m, 1.6 N; the damping law holds any point of the plane normal
+    to H)."""
     damping = load_config(MISSION)
     lever = load_config(MISSION, ['detumble.law=lever'])
-    assert damping.detumble.law == 'damping' and lever.detumble.lever_offset_m == 6.0
+    assert damping.detumble.law == 'damping' and lever.detumble.lever_offset_m == 10.0
     along = (1 + 500.0 / 1500.0) * 15.5
     assert np.allclose(detumble_command(damping, sense(), 40.0).force_n, [-along, 0, 0])
     cmd = detumble_command(lever, sense(), 40.0)
-    assert np.allclose(cmd.force_n, [-along, 30.0, 0.0])
-    moved = sense(chaser=(-np.sqrt(40.0 ** 2 - 36.0), 6.0, 0.0))
+    assert np.allclose(cmd.force_n, [-along, 50.0, 0.0])
+    moved = sense(chaser=(-np.sqrt(40.0 ** 2 - 100.0), 10.0, 0.0))
     u, _ = line_and_swing(moved)
     r = moved.bridle_m - moved.target_position_m
     assert float(moved.target_momentum @ np.cross(r, u)) < 0.0
@@ -300,7 +301,7 @@ def test_the_lever_law_moves_the_chaser_across_the_line_against_the_momentum():
     back = detumble_command(damping, moved, 40.0).force_n
     e_sep = moved.chaser_position_m / 40.0
     across = [f - float(f @ e_sep) * e_sep for f in (held, back)]
-    assert np.linalg.norm(across[0]) < 1.0 and np.linalg.norm(across[1]) < 1e-12
+    assert np.linalg.norm(across[0]) < 2.0 and np.linalg.norm(across[1]) < 1e-12
     # the winch's and the attitude's parts are the damping law's
     for law in (lever, damping):
         assert detumble_command(law, sense(), 40.0).winch_tension_n == cmd.winch_tension_n
@@ -310,11 +311,11 @@ def test_the_lever_law_moves_the_chaser_across_the_line_against_the_momentum():
 def test_the_lever_law_follows_the_bridle_axis_at_rest():
     """No spin (H = 0: no lever part), the body turned so the bridle axis points 37 deg off
     the line, toward -y: the lever law pulls the chaser toward it, by at most lever_offset_m
-    (6 m: 30 N), so the pull does not turn the body back; the damping law does not."""
+    (10 m: 50 N), so the pull does not turn the body back; the damping law does not."""
     still = sense(omega=(0, 0, 0), bridle=(-0.8, -0.6, 0.0))
     lever = detumble_command(load_config(MISSION, ['detumble.law=lever']), still, 40.0)
     damping = detumble_command(load_config(MISSION), still, 40.0)
-    assert lever.force_n[1] == pytest.approx(-30.0) and damping.force_n[1] == 0.0
+    assert lever.force_n[1] == pytest.approx(-50.0) and damping.force_n[1] == 0.0
 
 
 def test_the_lever_offset_is_at_most_its_largest_and_fades_with_the_rate():
@@ -328,13 +329,13 @@ def test_the_lever_offset_is_at_most_its_largest_and_fades_with_the_rate():
         s = sense(omega=omega, bridle=bridle)
         h = s.target_momentum / max(np.linalg.norm(s.target_momentum), 1e-300)
         off = lever_offset_m(s, e_sep, h, cfg.detumble)
-        assert np.linalg.norm(off) <= 6.0 + 1e-12 and abs(float(off @ e_sep)) < 1e-12
+        assert np.linalg.norm(off) <= 10.0 + 1e-12 and abs(float(off @ e_sep)) < 1e-12
     top = sense(omega=(-0.2, 0, 0))
     assert np.linalg.norm(lever_offset_m(top, e_sep, np.array([-1.0, 0, 0]),
                                          cfg.detumble)) == 0.0
-    # 1 deg/s, half the full rate: half the pull toward the offset (15 N, not 30 N)
+    # 1 deg/s, half the full rate: half the pull toward the offset (25 N, not 50 N)
     slow = sense(omega=(0, 0, np.radians(1.0)))
-    assert detumble_command(cfg, slow, 40.0).force_n[1] == pytest.approx(15.0)
+    assert detumble_command(cfg, slow, 40.0).force_n[1] == pytest.approx(25.0)
 
 
 def test_an_unknown_law_is_refused_naming_the_field():

@@ -270,7 +270,7 @@ class DetumbleConfig:
                                        'spool face toward the bridle')
     attitude_damping_per_s: float = spec(0.5, 0.0, 10.0, 'PD damping of the chaser\'s '
                                          'rotation')
-    lever_offset_m: float = spec(6.0, 0.0, 30.0, 'lever: the chaser\'s largest offset across '
+    lever_offset_m: float = spec(10.0, 0.0, 30.0, 'lever: the chaser\'s largest offset across '
                                  'the line, along -(H x r) (r: centre to bridle)')
     lever_rate_deg_s: float = spec(2.0, 0.0, 360.0, 'lever: the target\'s rate from which the '
                                    'offset is full (below it: proportional); 0: always full')
