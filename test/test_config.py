@@ -164,3 +164,21 @@ def test_yaml_errors_are_one_line_with_the_place(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_config(path)
     assert '\n' not in str(err.value) and 'at line 2, column' in str(err.value)
+
+
+def test_log_extra_topics_are_parsed_and_bad_entries_named():
+    from tethernet_ros.config import recorded_topics
+    from tethernet_ros.interface import ESTIMATE_ERROR, ESTIMATE_ODOM
+    # the default: the example GNC node's estimate and its error, in order
+    assert recorded_topics(Config().log.extra_topics) == {
+        ESTIMATE_ODOM: 'nav_msgs/msg/Odometry', ESTIMATE_ERROR: 'sensor_msgs/msg/JointState'}
+    assert recorded_topics('none') == {}
+    assert recorded_topics(' /my_gnc/plan:nav_msgs/msg/Path , /a:std_msgs/msg/Float64') == {
+        '/my_gnc/plan': 'nav_msgs/msg/Path', '/a': 'std_msgs/msg/Float64'}
+    for text, why in (('my_gnc/plan:nav_msgs/msg/Path', 'not topic:package/msg/Type'),
+                      ('/a:Float64', 'not topic:package/msg/Type'),
+                      ('/tethernet_capture/metrics:sensor_msgs/msg/JointState', 'own topics'),
+                      ('/a:std_msgs/msg/Float64,/a:std_msgs/msg/Float64', 'listed twice')):
+        with pytest.raises(ConfigError) as err:
+            load_config(overrides=[f'log.extra_topics={text}'])
+        assert str(err.value).startswith('log.extra_topics: ') and why in str(err.value)

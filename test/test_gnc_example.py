@@ -7,20 +7,22 @@ import numpy as np
 import pytest
 import test_gnc_ros
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
-from test_gnc_ros import MISSION, Node, _t
+from test_gnc_ros import MISSION, Node, _bits
 
 from tethernet_ros.config import load_config
 from tethernet_ros.interface import (
     CHASER_ODOM,
     CHASER_WRENCH,
+    CLOCK,
     DIAGNOSTICS,
+    ESTIMATE_ERROR,
+    ESTIMATE_ODOM,
     LAUNCH,
     TARGET_ODOM,
     TARGET_RELATIVE,
+    WINCH_TENSION,
     resolved,
 )
-from tethernet_ros.ros.gnc_example import ESTIMATE_ERROR, GNC_NODE_NAME
 
 from ros_harness import GncExampleProcess, diagnostic_values
 
@@ -72,6 +74,7 @@ def test_the_sensor_samples_per_simulated_second_follow_its_rate_at_any_real_tim
 # -- the example node on measurements --------------------------------------------------------------
 
 SPAN_S = test_gnc_ros.SPAN_S  # 40 s, as the example's test in test_gnc_ros
+SHORT_S = 10.0  # the run compared with SPAN_S's for identical bags: the line closes at 5.3 s
 BUILT_IN = tuple(o for o in test_gnc_ros.TOWED if not o.startswith('detumble.'))
 SAFE_M = 20.0  # chaser.safe_distance_m of the mission: centres never closer
 
@@ -86,22 +89,27 @@ def _built_in(results: dict) -> None:
     test_gnc_ros.stepped_alone(results, 'built_in', *BUILT_IN)
 
 
-def _on_measurements(results: dict) -> None:
-    node = Node(*test_gnc_ros.TOWED, 'sensors.enabled:=true')
+def _on_measurements(results: dict, key: str, span_s: float) -> None:
+    """The example node on the sensor, in lockstep, over span_s: the capture node's bag."""
+    node = Node(*test_gnc_ros.TOWED, 'sensors.enabled:=true', f'solver.duration_s:={span_s}')
     try:
-        errors = node.client.subscribe(JointState, f'/{GNC_NODE_NAME}{ESTIMATE_ERROR[1:]}',
-                                       depth=10000)
         gnc = GncExampleProcess('lockstep:=true', domain_id=node.domain)
         assert gnc.wait(timeout=1800) == 0, gnc.proc.stdout.read()
     finally:
         node.close()
-    results['gnc'] = node.bag()
-    results['errors'] = errors.messages
+    results[key] = node.bag()
+
+
+def _stamp_s(msg) -> float:
+    (sec, nanosec), _ = msg[0]
+    return sec + 1e-9 * nanosec
 
 
 def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     results: dict = {}
-    runs = [threading.Thread(target=f, args=(results,)) for f in (_built_in, _on_measurements)]
+    runs = [threading.Thread(target=f, args=(results, *a)) for f, a in (
+        (_built_in, ()), (_on_measurements, ('gnc', SPAN_S)),
+        (_on_measurements, ('short', SHORT_S)))]
     for r in runs:
         r.start()
     for r in runs:
@@ -111,9 +119,15 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     window = SPAN_S - 10.0
     residual = {k: r[r[:, 0] >= window, 1].max() for k, r in rates.items()}
     closest = _separations_m(gnc).min()
-    errors = results['errors']
+    # the estimate and its error in the capture node's bag (log.extra_topics), each logged
+    # at the instant of the state it answers (the example acts on every state after t = 0)
+    estimates, errors = gnc[ESTIMATE_ODOM], gnc[ESTIMATE_ERROR]
+    states = [log_ns for log_ns, _ in gnc[resolved(TARGET_ODOM)]]
+    assert [log_ns for log_ns, _ in estimates] == [log_ns for log_ns, _ in errors]
+    assert len(estimates) > 0.9 * len(states)
+    assert all(abs(round(_stamp_s(m) * 1e9) - log_ns) <= 1 for log_ns, m in estimates + errors)
     # RMS from 10 s (the line closes at 5.3 s: the tow, the filter settled on the sensor)
-    e = np.array([m.position for m in errors if _t(m) >= 10.0])
+    e = np.array([m[2] for _, m in errors if _stamp_s(m) >= 10.0])
     att_rms = float(np.sqrt(np.mean(np.sum(e[:, 0:3] ** 2, axis=1))))
     rate_rms = float(np.sqrt(np.mean(np.sum(e[:, 3:6] ** 2, axis=1))))
     print(f'residual rate over {window:g}-{SPAN_S:g} s: example on measurements '
@@ -132,3 +146,22 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     counts = test_gnc_ros._commands_in_bag(gnc[DIAGNOSTICS][-1][1])
     assert counts['rejected'] == '0', counts['last_rejection']
     assert len(gnc[resolved(CHASER_WRENCH)]) > 1000
+    _check_identical_over(results['short'], gnc, SHORT_S)
+
+
+def _check_identical_over(short: dict, long: dict, span_s: float) -> None:
+    """Two lockstep runs of the example node, one of span_s and one longer, give bags
+    bit-identical message by message (stamp, log time, every value), the estimate and its
+    error included, up to the shorter run's last period (its end publishes everything once
+    more, and its `~/metrics` and diagnostics carry its own duration's outcome)."""
+    end_ns = round((span_s - 0.02) * 1e9)
+    compared = [resolved(t) for t in (TARGET_ODOM, CHASER_ODOM, '~/tether/state',
+                                      '~/closing_line/state', CHASER_WRENCH, WINCH_TENSION,
+                                      TARGET_RELATIVE)] + [ESTIMATE_ODOM, ESTIMATE_ERROR, CLOCK]
+    for topic in compared:
+        a = [m for m in short[topic] if m[0] <= end_ns]
+        b = [m for m in long[topic] if m[0] <= end_ns]
+        assert len(a) > 0, topic
+        assert _bits(a) == _bits(b), topic
+    # after the line's closing (5.3 s) the example has commanded for over 4 s
+    assert len([m for m in short[ESTIMATE_ODOM] if m[0] <= end_ns]) > 900

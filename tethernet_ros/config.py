@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from typing import Any
 import yaml
 
 from tethernet_ros.errors import ConfigError, ConfigWarning
-from tethernet_ros.interface import NODE_NAME
+from tethernet_ros.interface import ESTIMATE_ERROR, ESTIMATE_ODOM, NODE_NAME, NODE_NAMESPACE
 
 ROS_BUILTIN = ('use_sim_time', 'start_type_description_service')
 
@@ -347,6 +348,38 @@ class LogConfig:
                                      'no split (docs/logs.md, "Split bags")')
     max_bag_size_mb: float = spec(0.0, 0.0, 1e6, 'split the bag into a new file once a file\'s '
                                   'finished chunks reach this size (10^6 bytes); 0 = no split')
+    extra_topics: str = spec(
+        f'{ESTIMATE_ODOM}:nav_msgs/msg/Odometry,{ESTIMATE_ERROR}:sensor_msgs/msg/JointState',
+        doc='other nodes\' topics recorded in the bag as `topic:package/msg/Type`, comma '
+        'separated (absolute names, not the node\'s own); `none` records none. Each message at '
+        'the simulated time it is taken (in lockstep: the state it answers). Default: the '
+        'example GNC node\'s estimate and its error (docs/gnc.md)')
+
+    def __post_init__(self):
+        recorded_topics(self.extra_topics)
+
+
+TOPIC_NAME = re.compile(r'/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+MESSAGE_TYPE = re.compile(r'[A-Za-z][A-Za-z0-9_]*/msg/[A-Z][A-Za-z0-9]*')
+
+
+def recorded_topics(text: str) -> dict[str, str]:
+    """log.extra_topics as topic -> message type, in order; ConfigError on a bad entry."""
+    if text == 'none':
+        return {}
+    out: dict[str, str] = {}
+    for entry in (e.strip() for e in text.split(',')):
+        topic, _, kind = entry.partition(':')
+        why = ('not topic:package/msg/Type' if not (TOPIC_NAME.fullmatch(topic)
+                                                    and MESSAGE_TYPE.fullmatch(kind))
+               else 'the node\'s own topics are recorded anyway'
+               if topic.startswith(NODE_NAMESPACE + '/') or topic in ('/clock', '/diagnostics')
+               else 'listed twice' if topic in out else '')
+        if why:
+            raise ConfigError(f'log.extra_topics: {entry!r}: {why}; allowed `none` or '
+                              'comma-separated /absolute/topic:package/msg/Type entries')
+        out[topic] = kind
+    return out
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,14 @@ CONTROL_STATE = '~/control/state'
 CHASER_WRENCH = '~/chaser/wrench_cmd'   # subscribed: the user's GNC commands
 WINCH_TENSION = '~/tether/winch_tension_cmd'
 TARGET_RELATIVE = '~/sensors/target_relative'  # sensors.enabled only
+# the example GNC node (ros/gnc_example.py): its name, its estimate and that estimate's error
+# against the truth (each in its own namespace; in the capture node's bag: log.extra_topics)
+GNC_EXAMPLE_NAME = 'tethernet_gnc_example'
+ESTIMATE_ODOM = f'/{GNC_EXAMPLE_NAME}/estimate/target_odom'
+ESTIMATE_ERROR = f'/{GNC_EXAMPLE_NAME}/estimate/error'
+ESTIMATE_ERROR_NAMES = tuple(f'{part}_{axis}_{unit}' for part, unit in (
+    ('attitude_error', 'rad'), ('rate_error', 'rad_s'), ('position_error', 'm'),
+    ('velocity_error', 'mps')) for axis in 'xyz')
 
 LAUNCH = '~/launch'
 RESET = '~/reset'

@@ -65,6 +65,13 @@ class LogData:
     # the control in force (~/control/state): interface.CONTROL_NAMES -> values
     control_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     control: dict[str, np.ndarray] = field(default_factory=dict)
+    # the example GNC node's estimate of the target (log.extra_topics), as the odometry above,
+    # and its error against the truth: (k, 12) in interface.ESTIMATE_ERROR_NAMES' order
+    estimate_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimate_pose: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    estimate_twist: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    estimate_error_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimate_error: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
     outcome: dict | None = None  # the `tethernet_result` metadata record (None: not closed)
 
 
@@ -75,7 +82,8 @@ def load(path: Path) -> LogData:
                 BLOCK_STATE: decode.joint_state, METRICS: decode.joint_state,
                 DIAGNOSTICS: decode.diagnostic_statuses, TARGET_ODOM: decode.odometry,
                 CHASER_ODOM: decode.odometry, TETHER_STATE: decode.joint_state,
-                CONTROL_STATE: decode.joint_state}
+                CONTROL_STATE: decode.joint_state, ifc.ESTIMATE_ODOM: decode.odometry,
+                ifc.ESTIMATE_ERROR: decode.joint_state}
     raw = defaultdict(list)
     for file in bag_files(path):  # a split bag's files follow each other in time
         try:
@@ -128,7 +136,8 @@ def load(path: Path) -> LogData:
         for key in (*SOLVER_NUMBERS, *sorted(others)):
             data.diagnostics[key] = np.array([_number(values.get(key)) for values in merged])
         data.diag_state = [statuses[0][1] if statuses else '' for _, statuses in diags]
-    for topic, prefix in ((TARGET_ODOM, 'target'), (CHASER_ODOM, 'chaser')):
+    for topic, prefix in ((TARGET_ODOM, 'target'), (CHASER_ODOM, 'chaser'),
+                          (ifc.ESTIMATE_ODOM, 'estimate')):
         if odom := raw[topic]:
             setattr(data, f'{prefix}_t', np.array([t for t, _, _ in odom]))
             setattr(data, f'{prefix}_pose', np.array([p for _, p, _ in odom]))
@@ -138,6 +147,9 @@ def load(path: Path) -> LogData:
         data.tether_paid_out_m, data.tether_rate_mps, data.tether_tension_n = (
             np.array([getattr(m, f)[0] for m in tether])
             for f in ('position', 'velocity', 'effort'))
+    if errors := raw[ifc.ESTIMATE_ERROR]:
+        data.estimate_error_t = np.array([m.time_s for m in errors])
+        data.estimate_error = np.array([m.position for m in errors])
     return data
 
 

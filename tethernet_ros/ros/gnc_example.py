@@ -12,8 +12,9 @@ With the sensor on it flies on its own estimate: capture/estimator.TargetFilter 
 measurement at its stamp, with the tether's torque on the target and the relative
 acceleration as inputs, and is carried over the latency to the state's instant. It publishes
 that estimate on `~/estimate/target_odom` (its own namespace) and, from `~/target/odom` (the
-truth, read for this only, never for control), its error on `~/estimate/error`. Without the
-sensor it flies on `~/target/odom` itself.
+truth, read for this only, never for control), its error on `~/estimate/error`; the capture
+node records both in its bag (log.extra_topics; in lockstep at the state's time, so two runs
+give the same bag). Without the sensor it flies on `~/target/odom` itself.
 
 The law is the built-in detumble controller's, capture/detumble.detumble_command, on a
 Sense built from the estimate: one law interface (Sense -> Command). Its separation hold
@@ -52,15 +53,10 @@ from tethernet_ros.capture.estimator import (
     quat_mul,
     quat_rotation,
 )
+from tethernet_ros.config import recorded_topics
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros.gnc_io import odometry_arrays, remote_config, stamp_ns
 
-GNC_NODE_NAME = 'tethernet_gnc_example'
-ESTIMATE_ODOM = '~/estimate/target_odom'  # the example node's own namespace
-ESTIMATE_ERROR = '~/estimate/error'
-ERROR_NAMES = tuple(f'{part}_{axis}_{unit}' for part, unit in (
-    ('attitude_error', 'rad'), ('rate_error', 'rad_s'), ('position_error', 'm'),
-    ('velocity_error', 'mps')) for axis in 'xyz')
 LAUNCH_AXIS = np.array([1.0, 0.0, 0.0])  # the chaser's spool face normal, body axes
 class GncExample(Node):
     """Subscribes to capture_node's state, publishes its commands (and steps it in lockstep)."""
@@ -69,7 +65,7 @@ class GncExample(Node):
               ('tether', JointState, names.TETHER_STATE), ('metrics', JointState, names.METRICS))
 
     def __init__(self):
-        super().__init__(GNC_NODE_NAME)
+        super().__init__(names.GNC_EXAMPLE_NAME)
         self.lockstep = self.declare_parameter('lockstep', False).value
         self.stop_s = self.declare_parameter('stop_s', float('inf')).value
         self.cfg = cfg = remote_config(self)
@@ -87,8 +83,11 @@ class GncExample(Node):
         pub = self.create_publisher
         self.pub_wrench = pub(WrenchStamped, names.resolved(names.CHASER_WRENCH), reliable)
         self.pub_winch = pub(Float64, names.resolved(names.WINCH_TENSION), reliable)
-        self.pub_estimate = pub(Odometry, ESTIMATE_ODOM, reliable)
-        self.pub_error = pub(JointState, ESTIMATE_ERROR, reliable)
+        self.pub_estimate = pub(Odometry, names.ESTIMATE_ODOM, reliable)
+        self.pub_error = pub(JointState, names.ESTIMATE_ERROR, reliable)
+        recorded = recorded_topics(cfg.log.extra_topics) if cfg.log.enabled else {}
+        self._recorded_pubs = [p for p in (self.pub_estimate, self.pub_error)
+                               if p.topic_name in recorded]  # in the capture node's bag
         self._latest: dict[str, object] = {}
         self._last_ns = -1
         self._waiting_ns: int | None = None  # a complete state whose measurement is not in
@@ -112,9 +111,11 @@ class GncExample(Node):
             self._launch_timer = self.create_timer(0.05, self._try_launch)
 
     def _try_launch(self) -> None:
-        """Lockstep: launch once the node's services and the state are there, then act."""
+        """Lockstep: launch once the node's services and the state are there and the node
+        subscribes to the estimate topics it records (none of it is lost), then act."""
         if self._launch.service_is_ready() and self._step.service_is_ready() and all(
-                self.count_publishers(names.resolved(t)) for _, _, t in self.TOPICS):
+                self.count_publishers(names.resolved(t)) for _, _, t in self.TOPICS) and all(
+                p.get_subscription_count() for p in self._recorded_pubs):
             self._launch_timer.cancel()
             self._launch.call_async(Trigger.Request()).add_done_callback(self._on_launched)
 
@@ -209,7 +210,7 @@ class GncExample(Node):
         error = np.concatenate([
             attitude_error_rad(est.quaternion, q_t), est.omega_rad_s - w_t, p - p_t,
             est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2] - quat_rotation(q_t) @ v_t])
-        msg = JointState(name=list(ERROR_NAMES), position=[float(x) for x in error])
+        msg = JointState(name=list(names.ESTIMATE_ERROR_NAMES), position=[float(x) for x in error])
         msg.header.stamp, msg.header.frame_id = stamp, names.FRAME_ID
         self.pub_error.publish(msg)
 

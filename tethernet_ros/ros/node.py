@@ -65,7 +65,9 @@ class CaptureNode(Stepping, Publishing, Node):
         self._queued: list[tuple[str, bytes]] = []  # commands received, not yet taken
         steps_group = MutuallyExclusiveCallbackGroup()
         service_group = MutuallyExclusiveCallbackGroup()
-        intake_group = MutuallyExclusiveCallbackGroup()
+        self._intake_group = intake_group = MutuallyExclusiveCallbackGroup()
+        self._recorded: dict[str, str] = {}  # log.extra_topics: topic -> type, and their
+        self._recorded_subs: list = []  # subscriptions (made on each build)
         self._create_publishers()
         for kind, name, callback, group in (
                 (Trigger, names.LAUNCH, self._on_launch, service_group),
@@ -93,6 +95,7 @@ class CaptureNode(Stepping, Publishing, Node):
 
     def _build(self, cfg: Config) -> None:
         run = CaptureRun(cfg)  # may refuse: nothing changed yet
+        self._record_topics(cfg)  # may refuse (a type not installed): nothing changed yet
         self.close_log()
         self.log = None
         self.run = run
@@ -222,12 +225,14 @@ class CaptureNode(Stepping, Publishing, Node):
             self._queued.append((topic, data))
 
     def _take_commands(self) -> None:
-        """Every command queued, checked, applied and logged in the order received (with
-        the run's lock held)."""
+        """Every command queued, checked, applied and logged in the order received, and every
+        message of log.extra_topics logged (with the run's lock held)."""
         with self._intake_lock:
             queued, self._queued = self._queued, []
         for topic, data in queued:
-            if topic == names.CHASER_WRENCH:
+            if topic in self._recorded:  # another node's topic, only into the log
+                self._log_command(topic, self._recorded[topic], data)
+            elif topic == names.CHASER_WRENCH:
                 msg = deserialize_message(data, WrenchStamped)
                 f, tq = msg.wrench.force, msg.wrench.torque
                 self._log_command(topic, 'geometry_msgs/msg/WrenchStamped', data)

@@ -2,7 +2,8 @@
 
 A mixin of CaptureNode (ros/node.py): it reads the node's `run`, `cfg`, `pacer`, `commands`,
 `sensor`, `live`, `log` and its accounting (`_schedule`, `_wall`, `_transitions`, `_line_rate`,
-`_markers_asleep`), and is called with the run's lock held. Topic names are in
+`_markers_asleep`), makes the subscriptions of log.extra_topics (other nodes' topics recorded
+in the run's log), and is called with the run's lock held. Topic names are in
 tethernet_ros.interface (see docs/interface.md's generated tables); the messages are built in
 ros/messages.py, ros/bodies.py and ros/cdr.py. While the net is asleep on the target
 (towing.net_model rigid) the markers and the live scene slow to node.asleep_markers_rate_hz,
@@ -19,12 +20,14 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
+from rosidl_runtime_py.utilities import get_message
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from tethernet_ros import interface as names
 from tethernet_ros.capture.run import DIVERGED
-from tethernet_ros.config import Config
+from tethernet_ros.config import Config, recorded_topics
+from tethernet_ros.errors import ConfigError
 from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics.model import N_BLOCKS
 from tethernet_ros.physics.sleep import WAKE_CAUSES
@@ -37,6 +40,7 @@ WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wal
 # shorter than the diagnostics period is still seen by a client (the next message lists it).
 TRANSITIONS = 'transitions'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+RECORDED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # log.extra_topics
 
 
 class Publishing:
@@ -77,6 +81,24 @@ class Publishing:
                               source='capture_node', chunk_bytes=log_cfg.chunk_kib * 1024,
                               flush_s=log_cfg.flush_s)
             self.get_logger().info(f'logging this run to {self.log.path}')
+
+    def _record_topics(self, cfg: Config) -> None:
+        """Subscribe to log.extra_topics (each build: the subscriptions of the last dropped);
+        their messages are queued with the commands and logged as they are taken.
+        ConfigError if a type is not installed."""
+        recorded = recorded_topics(cfg.log.extra_topics) if cfg.log.enabled else {}
+        try:
+            kinds = {topic: get_message(kind) for topic, kind in recorded.items()}
+        except (AttributeError, ModuleNotFoundError, ValueError) as exc:
+            raise ConfigError(f'log.extra_topics: a message type is not installed ({exc})') \
+                from None
+        for sub in self._recorded_subs:
+            self.destroy_subscription(sub)
+        self._recorded = recorded
+        self._recorded_subs = [
+            self.create_subscription(kind, topic, lambda data, topic=topic: self._queue(
+                topic, data), RECORDED, raw=True, callback_group=self._intake_group)
+            for topic, kind in kinds.items()]
 
     def close_log(self) -> None:
         """Finalise the run log (summary and index), with the run's state as its result."""

@@ -156,10 +156,11 @@ class Stepping:
     # -- lockstep -------------------------------------------------------------------------
     def _on_step(self, request, response):
         """Lockstep: advance node.step_periods control periods, publish, then answer. In the
-        command subscriptions' group: every command delivered before it is taken first, in
-        the order sent (their callbacks queue them; the loop takes the queue)."""
+        command subscriptions' group: every command (and log.extra_topics message) delivered
+        before it is taken first, in the order sent (their callbacks queue them; the loop
+        takes the queue): a GNC node's answer to a state is logged at that state's time."""
         if self.cfg.node.lockstep:
-            for sub in self._command_subs:
+            for sub in self._command_subs + self._recorded_subs:
                 for data in take_delivered(sub):
                     sub.callback(data)
         with self._locked():
