@@ -11,6 +11,7 @@ and go out at the instants it falls asleep and wakes.
 """
 from __future__ import annotations
 
+import importlib
 import time
 from pathlib import Path
 
@@ -20,7 +21,6 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from rosidl_runtime_py.utilities import get_message
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
@@ -41,6 +41,16 @@ WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wal
 TRANSITIONS = 'transitions'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 RECORDED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # log.extra_topics
+
+
+def message_class(type_name: str):
+    """The rclpy message class of 'package/msg/Type'; ConfigError if it is not installed."""
+    package, _, name = type_name.split('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ConfigError(f'log.extra_topics: message type {type_name} is not installed') \
+            from None
 
 
 class Publishing:
@@ -87,11 +97,7 @@ class Publishing:
         their messages are queued with the commands and logged as they are taken.
         ConfigError if a type is not installed."""
         recorded = recorded_topics(cfg.log.extra_topics) if cfg.log.enabled else {}
-        try:
-            kinds = {topic: get_message(kind) for topic, kind in recorded.items()}
-        except (AttributeError, ModuleNotFoundError, ValueError) as exc:
-            raise ConfigError(f'log.extra_topics: a message type is not installed ({exc})') \
-                from None
+        kinds = {topic: message_class(kind) for topic, kind in recorded.items()}
         for sub in self._recorded_subs:
             self.destroy_subscription(sub)
         self._recorded = recorded
