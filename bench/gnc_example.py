@@ -42,8 +42,11 @@ RESULTS = ROOT / 'bench' / 'results' / 'gnc_example.json'
 COMMON = ('sensors.enabled=true', 'node.markers_rate_hz=1.0', 'node.blocks_rate_hz=1.0')
 
 
-def example(seed: int, duration_s: float) -> dict:
-    """The example node flying one lockstep run; its outcome and estimation error."""
+def example(seed: int, duration_s: float, bag: Path | None = None) -> dict:
+    """The example node flying one lockstep run (or the bag of one already flown with these
+    settings); its outcome and estimation error."""
+    if bag is not None:
+        return analysed(bag, None)
     domain = fresh_domain_id()
     logs = Path(tempfile.mkdtemp(prefix='tethernet_bench_gnc_'))
     overrides = [o.replace('=', ':=', 1) for o in COMMON] + [
@@ -60,8 +63,12 @@ def example(seed: int, duration_s: float) -> dict:
     finally:
         client.close()
         node.stop()
-    wall_s = time.perf_counter() - start
     (bag,) = logs.glob('*/')
+    return analysed(bag, time.perf_counter() - start)
+
+
+def analysed(bag: Path, wall_s: float | None) -> dict:
+    """The figures of one example run's bag."""
     data = load(bag)
     out = data.outcome
     e_t, e = data.estimate_error_t, data.estimate_error
@@ -73,7 +80,7 @@ def example(seed: int, duration_s: float) -> dict:
             'detumbled_s': out['detumbled_s'], 'closed_s': out['closed_s'],
             'tether_peak_tension_n': out.get('tether_peak_tension_n'),
             'error_rms_over_tow': rms, 'error_samples': int(tow.sum()),
-            'estimate_messages': len(data.estimate_t), 'wall_s': wall_s}
+            'estimate_messages': len(data.estimate_t), 'bag': str(bag), 'wall_s': wall_s}
 
 
 def built_in(seed: int, duration_s: float) -> dict:
@@ -96,10 +103,14 @@ def main(argv=None) -> int:
     ap.add_argument('--seeds', nargs='*', type=int, default=[0, 1, 2, 3])
     ap.add_argument('--duration', type=float, default=180.0)
     ap.add_argument('--out', type=Path, default=RESULTS)
+    ap.add_argument('--reuse', action='append', default=[], metavar='SEED:BAG',
+                    help='the example\'s run of SEED from this bag (flown with these settings)')
     args = ap.parse_args(argv)
+    reused = {int(k): Path(v) for k, v in (r.split(':', 1) for r in args.reuse)}
     rows = []
     for seed in args.seeds:
-        gnc, ref = example(seed, args.duration), built_in(seed, args.duration)
+        gnc = example(seed, args.duration, reused.get(seed))
+        ref = built_in(seed, args.duration)
         row = {'seed': seed, 'example': gnc, 'built_in': ref,
                'residual_ratio': gnc['residual_rate_deg_s'] / ref['residual_rate_deg_s'],
                'load_average_1_min': os.getloadavg()[0]}
@@ -108,8 +119,15 @@ def main(argv=None) -> int:
               f"{gnc['residual_rate_deg_s']:.2f} deg/s against {ref['residual_rate_deg_s']:.2f}"
               f" ({row['residual_ratio']:.2f}x), error RMS attitude "
               f"{gnc['error_rms_over_tow']['attitude_rad']:.4f} rad, rate "
-              f"{gnc['error_rms_over_tow']['rate_rad_s']:.5f} rad/s; wall {gnc['wall_s']:.0f} s "
+              f"{gnc['error_rms_over_tow']['rate_rad_s']:.5f} rad/s; wall {gnc['wall_s']} s "
               f"(built-in in-process {ref['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+        write(args, rows)
+    print(args.out.read_text())
+    return 0
+
+
+def write(args, rows: list[dict]) -> None:
+    """The document of the seeds flown so far (after each: a long bench keeps its part)."""
     doc = {'mission': 'config/default.yaml', 'duration_s': args.duration,
            'overrides': list(COMMON), 'example_overrides': ['node.lockstep=true',
                                                              'detumble.enabled=false'],
@@ -117,11 +135,8 @@ def main(argv=None) -> int:
            'closest_approach_m_min': min(r['example']['closest_approach_m'] for r in rows),
            'residual_ratio_max': max(r['residual_ratio'] for r in rows),
            'runs': rows}
-    text = json.dumps(doc, indent=2)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text + '\n')
-    print(text)
-    return 0
+    args.out.write_text(json.dumps(doc, indent=2) + '\n')
 
 
 if __name__ == '__main__':

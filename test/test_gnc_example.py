@@ -23,6 +23,8 @@ from tethernet_ros.interface import (
     WINCH_TENSION,
     resolved,
 )
+from tethernet_ros.logs.post_capture import post_capture
+from tethernet_ros.logs.reader import load
 
 from ros_harness import GncExampleProcess, diagnostic_values
 
@@ -98,6 +100,8 @@ def _on_measurements(results: dict, key: str, span_s: float) -> None:
     finally:
         node.close()
     results[key] = node.bag()
+    (bag_dir,) = node.logs.glob('*/')
+    results[f'{key}_log'] = load(bag_dir)  # the package's own reader (replay, plots)
 
 
 def _stamp_s(msg) -> float:
@@ -128,6 +132,12 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     assert all(abs(round(_stamp_s(m) * 1e9) - log_ns) <= 1 for log_ns, m in estimates + errors)
     # RMS from 10 s (the line closes at 5.3 s: the tow, the filter settled on the sensor)
     e = np.array([m[2] for _, m in errors if _stamp_s(m) >= 10.0])
+    # the package's reader and the post-capture figure's series read the same estimate
+    data = results['gnc_log']
+    assert np.array_equal(data.estimate_error[data.estimate_error_t >= 10.0], e)
+    post = post_capture(data)
+    rates_estimated = np.degrees([np.linalg.norm(m[3][0][1]) for _, m in estimates])
+    assert np.allclose(post.estimate_rate_deg_s, rates_estimated, rtol=1e-12, atol=0.0)
     att_rms = float(np.sqrt(np.mean(np.sum(e[:, 0:3] ** 2, axis=1))))
     rate_rms = float(np.sqrt(np.mean(np.sum(e[:, 3:6] ** 2, axis=1))))
     print(f'residual rate over {window:g}-{SPAN_S:g} s: example on measurements '

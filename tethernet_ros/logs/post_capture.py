@@ -5,7 +5,8 @@ force (`~/control/state`): the controller's mode, the winch setpoint as asked an
 with the tension limit, the chaser force as asked and as applied (saturated) with its limit,
 whoever commanded them (the built-in law or a GNC node); from the line's closing on, the
 shares of the target's angular momentum along the pull's line and the centre-to-bridle axis
-and its rate about that axis (`~/metrics`: capture/detumble.py's out_of_reach).
+and its rate about that axis (`~/metrics`: capture/detumble.py's out_of_reach); a GNC node's
+estimate of the target's rate, if the log has it (the example node's, log.extra_topics).
 
 Derived views of the logged state (not logged as such): the target's rate (|body rate| of
 `~/target/odom`) and its envelope (the largest rate over the last ENVELOPE_S, as the run's
@@ -47,6 +48,9 @@ class PostCapture:
     share_along_line: np.ndarray = _empty()
     share_along_bridle_axis: np.ndarray = _empty()
     axial_rate_deg_s: np.ndarray = _empty()  # about the centre-to-bridle axis
+    # a GNC node's estimate of the target's rate (log.extra_topics: the example node's)
+    estimate_t: np.ndarray = _empty()
+    estimate_rate_deg_s: np.ndarray = _empty()
     # ~/control/state as logged; forces as their norms (launcher frame)
     control_t: np.ndarray = _empty()
     mode: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # CONTROL_MODES index
@@ -81,6 +85,8 @@ def post_capture(data: LogData) -> PostCapture:
     out = PostCapture(cfg.chaser.safe_distance_m)
     out.tether_t, out.tension_n, out.paid_out_m = (data.tether_t, data.tether_tension_n,
                                                    data.tether_paid_out_m)
+    out.estimate_t = data.estimate_t
+    out.estimate_rate_deg_s = np.degrees(np.linalg.norm(data.estimate_twist[:, 3:6], axis=1))
     if len(data.control_t):
         c = data.control
         out.control_t, out.mode = data.control_t, c['mode'].astype(int)

@@ -1,7 +1,7 @@
-"""The post-capture figure of a run log: the target's rate, its envelope and its rate about the
-centre-to-bridle axis, the main tether's tension and setpoint, the separation, the chaser's
-force; from the wrap to the end (the setpoint, the force and their limits as
-`~/control/state` logged them)."""
+"""The post-capture figure of a run log: the target's rate, its envelope, its rate about the
+centre-to-bridle axis and a GNC node's estimate of it, the main tether's tension and setpoint,
+the separation, the chaser's force; from the wrap to the end (the setpoint, the force and their
+limits as `~/control/state` logged them)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,7 +15,8 @@ from tethernet_ros.plots.figures import plt
 
 def post_capture_figure(post: PostCapture, outcome: dict | None, path: Path) -> Path:
     """Four panels against simulated time from the wrap (the whole log without one): rate,
-    its 10 s envelope and the rate about the centre-to-bridle axis (from the line's closing);
+    its 10 s envelope, the rate about the centre-to-bridle axis (from the line's closing) and a
+    GNC node's estimate of the rate (if logged);
     tension, the winch setpoint asked and applied, the tension limit; separation and the safe
     distance; the chaser force asked and applied (|F|: a clipped command shows as the gap
     between the two) and its limit. The line's closing and the detumble's start as vertical
@@ -33,6 +34,9 @@ def post_capture_figure(post: PostCapture, outcome: dict | None, path: Path) -> 
     plot(ax, post.t, post.envelope_deg_s, color='tab:red', label='largest over the last 10 s')
     plot(ax, post.share_t, post.axial_rate_deg_s, color='tab:green',
          label='about the centre-to-bridle axis')
+    if len(post.estimate_t):
+        plot(ax, post.estimate_t, post.estimate_rate_deg_s, color='tab:purple', ls='--',
+             label='estimated (GNC node)')
     ax.set_ylabel('rate (deg/s)')
     ax = axes[1]
     plot(ax, post.tether_t, post.tension_n, color='tab:blue', label='main tether tension')
