@@ -518,7 +518,9 @@ def stepped_alone(results: dict, key: str, *overrides: str) -> None:
     node = Node(*overrides, 'node.step_periods:=100')
     try:
         assert node.trigger(LAUNCH).success
-        while 'finished' not in (answer := node.trigger(STEP)).message:
+        # 100 periods a call: under a loaded machine more than the client's default 15 s
+        while 'finished' not in (answer := node.client.call(Trigger, resolved(STEP),
+                                                            timeout=300.0)).message:
             assert answer.success, answer.message
     finally:
         node.close()

@@ -25,7 +25,8 @@ earlier law let them close).
 It acts on every complete state: the state topics at one stamp (and, with the sensor on,
 every measurement the node has published by then). With `lockstep` true it also drives
 capture_node's `~/step` (node.lockstep): it calls `~/launch` and steps, then on each new state
-it commands and steps once, until the run's time reaches `stop_s` or a step is refused.
+it commands and steps once, until the run's time reaches `stop_s`, a step is refused or its
+answer says the run has finished.
 """
 from __future__ import annotations
 
@@ -270,8 +271,10 @@ class GncExample(Node):
         self.pub_winch.publish(Float64(data=float(command.winch_tension_n)))
 
     def _stepped(self, future) -> None:
+        """A step's answer: stepping stops when refused or once the run has finished (the
+        node's log is closed; the last state may wait for a measurement that never comes)."""
         answer = future.result()
-        if not answer.success:
+        if not answer.success or 'run finished' in answer.message:
             self.get_logger().info(f'stepping stops: {answer.message}')
             self.done.set()
 
