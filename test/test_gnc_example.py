@@ -124,11 +124,12 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     residual = {k: r[r[:, 0] >= window, 1].max() for k, r in rates.items()}
     closest = _separations_m(gnc).min()
     # the estimate and its error in the capture node's bag (log.extra_topics), each logged
-    # at the instant of the state it answers (the example acts on every state after t = 0)
+    # at the instant of the state it answers (one on every state from the line's closing)
     estimates, errors = gnc[ESTIMATE_ODOM], gnc[ESTIMATE_ERROR]
-    states = [log_ns for log_ns, _ in gnc[resolved(TARGET_ODOM)]]
+    states = [m for _, m in gnc[resolved(TARGET_ODOM)] if _stamp_s(m) >= _stamp_s(
+        estimates[0][1])]
     assert [log_ns for log_ns, _ in estimates] == [log_ns for log_ns, _ in errors]
-    assert len(estimates) > 0.9 * len(states)
+    assert 5.0 < _stamp_s(estimates[0][1]) < 6.0 and len(estimates) >= len(states) - 2
     assert all(abs(round(_stamp_s(m) * 1e9) - log_ns) <= 1 for log_ns, m in estimates + errors)
     # RMS from 10 s (the line closes at 5.3 s: the tow, the filter settled on the sensor)
     e = np.array([m[2] for _, m in errors if _stamp_s(m) >= 10.0])
@@ -173,5 +174,5 @@ def _check_identical_over(short: dict, long: dict, span_s: float) -> None:
         b = [m for m in long[topic] if m[0] <= end_ns]
         assert len(a) > 0, topic
         assert _bits(a) == _bits(b), topic
-    # after the line's closing (5.3 s) the example has commanded for over 4 s
-    assert len([m for m in short[ESTIMATE_ODOM] if m[0] <= end_ns]) > 900
+    # after the line's closing (5.3 s) the example has estimated and commanded for over 4 s
+    assert len([m for m in short[ESTIMATE_ODOM] if m[0] <= end_ns]) > 400

@@ -236,14 +236,16 @@ class GncExample(Node):
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
         sense = None
-        if self.filter is not None:
+        if self.filter is not None and closed:
+            # from the line's closing (the law's start): by then the sensor's period is known,
+            # so each estimate takes the same measurements in every run (before it, the first
+            # one's could be computed before the second measurement arrived or after)
             est = self._estimate(now_ns, chaser)
             if est is not None:
                 self._publish_estimate(est, stamp, chaser, truth)
-                if closed:
-                    v_t = est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2]
-                    sense = self._sense(chaser[0] + est.position_m, est.quaternion, v_t,
-                                        est.omega_rad_s, chaser)
+                v_t = est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2]
+                sense = self._sense(chaser[0] + est.position_m, est.quaternion, v_t,
+                                    est.omega_rad_s, chaser)
         elif closed:
             p_t, q_t, v_t, w_t = truth
             sense = self._sense(p_t, q_t, quat_rotation(q_t) @ v_t, w_t, chaser)
