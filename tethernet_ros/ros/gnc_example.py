@@ -8,9 +8,10 @@ the measurement `~/sensors/target_relative`, and sends only commands (the chaser
 the winch's tension setpoint): a template for a user's own controller (docs/gnc.md, "The
 example GNC node").
 
-With the sensor on it flies on its own estimate: capture/estimator.TargetFilter takes each
-measurement at its stamp, with the tether's torque on the target and the relative
-acceleration as inputs, and is carried over the latency to the state's instant. It publishes
+With the sensor on it flies on its own estimate, from the line's closing on:
+capture/estimator.TargetFilter takes each measurement at its stamp, with the tether's torque
+on the target and the relative acceleration as inputs, and is carried over the latency to
+the state's instant. It publishes
 that estimate on `~/estimate/target_odom` (its own namespace) and, from `~/target/odom` (the
 truth, read for this only, never for control), its error on `~/estimate/error`; the capture
 node records both in its bag (log.extra_topics; in lockstep at the state's time, so two runs
