@@ -237,12 +237,12 @@ class GncExample(Node):
         metrics = self._latest['metrics']
         closed = dict(zip(metrics.name, metrics.position)).get('closed', 0.0) > 0.5
         sense = None
-        if self.filter is not None and closed:
-            # from the line's closing (the law's start): by then the sensor's period is known,
-            # so each estimate takes the same measurements in every run (before it, the first
-            # one's could be computed before the second measurement arrived or after)
+        if self.filter is not None:
             est = self._estimate(now_ns, chaser)
-            if est is not None:
+            # published from the line's closing (the law's start): by then the sensor's period
+            # is known, so each estimate takes the measurements published by its instant in
+            # every run (the first ones, before it is, took a measurement or not by arrival)
+            if est is not None and closed:
                 self._publish_estimate(est, stamp, chaser, truth)
                 v_t = est.velocity_mps + quat_rotation(chaser[1]) @ chaser[2]
                 sense = self._sense(chaser[0] + est.position_m, est.quaternion, v_t,
