@@ -8,7 +8,7 @@ the measurement `~/sensors/target_relative`, and sends only commands (the chaser
 the winch's tension setpoint): a template for a user's own controller (docs/gnc.md, "The
 example GNC node").
 
-With the sensor on it flies on its own estimate, from the line's closing on:
+With the sensor on it flies on its own estimate (published from the line's closing on):
 capture/estimator.TargetFilter takes each measurement at its stamp, with the tether's torque
 on the target and the relative acceleration as inputs, and is carried over the latency to
 the state's instant. It publishes
