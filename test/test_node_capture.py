@@ -106,9 +106,11 @@ def test_close_on_command():
         command_s = float(done.message.removeprefix('closing from t = ').removesuffix(' s'))
         seen = diag.wait_for(lambda m: m and 'closing' in states_seen(m[-1]) and m[-1],
                              timeout=30.0)
-        # nothing else triggers it: closing begins at the command's instant (printed to ms)
+        # nothing else triggers it: closing begins at the command's instant (the reply prints
+        # it to 1 ms, the transitions to 0.1 ms: 1.72054 s is 1.721 and 1.7205, so up to
+        # 0.55 ms apart; the next record instant would be 10 ms later)
         (closing_s,) = [t for t, state in transitions(seen) if state == 'closing']
-        assert closing_s == pytest.approx(command_s, abs=5e-4)
+        assert closing_s == pytest.approx(command_s, abs=6e-4)
         assert command_s >= _metrics(metrics.messages[-1])['first_contact_s'] > 0.0
         assert c.call(Trigger, resolved(RESET)).success
     finally:
