@@ -67,7 +67,7 @@ class CaptureNode(Stepping, Publishing, Node):
         service_group = MutuallyExclusiveCallbackGroup()
         self._intake_group = intake_group = MutuallyExclusiveCallbackGroup()
         self._recorded: dict[str, str] = {}  # log.extra_topics: topic -> type, and their
-        self._recorded_subs: list = []  # subscriptions (made on each build)
+        self._recorded_subs: list = []  # subscriptions (made at a build that changes them)
         self._create_publishers()
         for kind, name, callback, group in (
                 (Trigger, names.LAUNCH, self._on_launch, service_group),

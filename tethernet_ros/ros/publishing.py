@@ -94,10 +94,13 @@ class Publishing:
             self.get_logger().info(f'logging this run to {self.log.path}')
 
     def _record_topics(self, cfg: Config) -> None:
-        """Subscribe to log.extra_topics (each build: the subscriptions of the last dropped);
-        their messages are queued with the commands and logged as they are taken.
-        ConfigError if a type is not installed."""
+        """Subscribe to log.extra_topics (at a build that changes them: the subscriptions of
+        the last dropped; kept when unchanged, since destroying a subscription while the
+        executor waits on it can crash rclpy's wait set); their messages are queued with the
+        commands and logged as they are taken. ConfigError if a type is not installed."""
         recorded = recorded_topics(cfg.log.extra_topics) if cfg.log.enabled else {}
+        if recorded == self._recorded and len(self._recorded_subs) == len(recorded):
+            return
         kinds = {topic: message_class(kind) for topic, kind in recorded.items()}
         for sub in self._recorded_subs:
             self.destroy_subscription(sub)
