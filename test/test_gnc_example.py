@@ -75,7 +75,7 @@ def test_the_sensor_samples_per_simulated_second_follow_its_rate_at_any_real_tim
 
 # -- the example node on measurements --------------------------------------------------------------
 
-SPAN_S = test_gnc_ros.SPAN_S  # 40 s, as the example's test in test_gnc_ros
+SPAN_S = test_gnc_ros.SPAN_S  # 40 s of the towed mission (test_gnc_ros.TOWED)
 SHORT_S = 10.0  # the run compared with SPAN_S's for identical bags: the line closes at 5.3 s
 BUILT_IN = tuple(o for o in test_gnc_ros.TOWED if not o.startswith('detumble.'))
 SAFE_M = 20.0  # chaser.safe_distance_m of the mission: centres never closer
@@ -89,6 +89,10 @@ def _separations_m(bag: dict) -> np.ndarray:
 
 def _built_in(results: dict) -> None:
     test_gnc_ros.stepped_alone(results, 'built_in', *BUILT_IN)
+
+
+def _uncontrolled(results: dict) -> None:
+    test_gnc_ros.stepped_alone(results, 'none', *test_gnc_ros.TOWED)
 
 
 def _on_measurements(results: dict, key: str, span_s: float) -> None:
@@ -112,14 +116,14 @@ def _stamp_s(msg) -> float:
 def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     results: dict = {}
     runs = [threading.Thread(target=f, args=(results, *a)) for f, a in (
-        (_built_in, ()), (_on_measurements, ('gnc', SPAN_S)),
+        (_built_in, ()), (_uncontrolled, ()), (_on_measurements, ('gnc', SPAN_S)),
         (_on_measurements, ('short', SHORT_S)))]
     for r in runs:
         r.start()
     for r in runs:
         r.join(timeout=2400)
-    gnc, built_in = results['gnc'], results['built_in']
-    rates = {k: test_gnc_ros._rates_deg_s(b) for k, b in (('gnc', gnc), ('built_in', built_in))}
+    gnc = results['gnc']
+    rates = {k: test_gnc_ros._rates_deg_s(results[k]) for k in ('gnc', 'built_in', 'none')}
     window = SPAN_S - 10.0
     residual = {k: r[r[:, 0] >= window, 1].max() for k, r in rates.items()}
     closest = _separations_m(gnc).min()
@@ -148,15 +152,27 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
     # measured: 1.99 against 8.49 deg/s (the built-in starts 2 s after closing, and at
     # 0.01 / s^2 its hold is slow), closest 40.4 m, 0.0078 rad and 0.0037 rad/s
     assert rates['gnc'][-1, 0] == pytest.approx(SPAN_S, abs=0.02)
+    assert rates['none'][-1, 0] == rates['gnc'][-1, 0]
     assert closest > SAFE_M
+    # faster than no control: 15.5 deg/s over the window without commands (a lockstep run
+    # without commands, the same on every run); 0.6 of it fails a node that does not control
+    # (1.0) or whose law has not started by 20 s. The 2x bound below alone would not: the
+    # built-in law leaves 8.49 deg/s here (it starts 2 s after closing), 2x is above 15.5
+    assert residual['none'] == pytest.approx(15.5, abs=0.05)
+    assert residual['gnc'] < 0.6 * residual['none']
     # issue 28's acceptance: within 2x of the built-in controller's on the same seed
     assert residual['gnc'] < 2.0 * residual['built_in']
     # the error is the sensor's bias plus the filter's share: test_estimator, 3-sigma biases
     # (0.026 rad, 0.0052 rad/s) plus half a raw sample's noise (0.0087 rad, 0.0017 rad/s)
     assert att_rms < 0.035 and rate_rms < 0.007
+    # it flew through the interface: its commands are in the bag, every one taken (the bag's
+    # last diagnostics, at the run's end: as many received as the bag holds, none refused)
     counts = test_gnc_ros._commands_in_bag(gnc[DIAGNOSTICS][-1][1])
     assert counts['rejected'] == '0', counts['last_rejection']
     assert len(gnc[resolved(CHASER_WRENCH)]) > 1000
+    assert int(counts['wrench_received']) == len(gnc[resolved(CHASER_WRENCH)])
+    assert int(counts['winch_received']) == len(gnc[resolved(WINCH_TENSION)])
+    assert resolved(CHASER_WRENCH) not in results['none']
     _check_identical_over(results['short'], gnc, SHORT_S)
 
 

@@ -1,6 +1,6 @@
-"""The GNC interface of capture_node over DDS: state topics, commands, lockstep, the example
-GNC node (docs/gnc.md). The real node from its console entry point; bags read back with
-mcap-ros2-support's decoder."""
+"""The GNC interface of capture_node over DDS: state topics, commands, lockstep, the live
+view's frames (docs/gnc.md; the example GNC node: test_gnc_example.py). The real node from
+its console entry point; bags read back with mcap-ros2-support's decoder."""
 import asyncio
 import base64
 import json
@@ -42,7 +42,7 @@ from tethernet_ros.interface import (
 from tethernet_ros.live.streamer import TRANSFORMS_TOPIC
 
 from conftest import CONFIG_DIR
-from ros_harness import Client, GncExampleProcess, NodeProcess, diagnostic_values, fresh_domain_id
+from ros_harness import Client, NodeProcess, diagnostic_values, fresh_domain_id
 
 MISSION = CONFIG_DIR / 'default.yaml'
 STATE_TOPICS = [resolved(t) for t in (TARGET_ODOM, CHASER_ODOM, TETHER_STATE,
@@ -525,53 +525,6 @@ def stepped_alone(results: dict, key: str, *overrides: str) -> None:
     finally:
         node.close()
     results[key] = node.bag()
-
-
-def _uncontrolled(results: dict) -> None:
-    stepped_alone(results, 'none', *TOWED)
-
-
-def _example(results: dict) -> None:
-    node = Node(*TOWED)
-    try:
-        gnc = GncExampleProcess('lockstep:=true', domain_id=node.domain)
-        assert gnc.wait(timeout=900) == 0, gnc.proc.stdout.read()
-    finally:
-        node.close()
-    results['gnc'] = node.bag()
-
-
-def test_the_example_gnc_node_takes_the_spin_out_faster_than_no_control():
-    results: dict = {}
-    runs = [threading.Thread(target=f, args=(results,)) for f in (_uncontrolled, _example)]
-    for r in runs:
-        r.start()
-    for r in runs:
-        r.join(timeout=1200)
-    none, gnc = _rates_deg_s(results['none']), _rates_deg_s(results['gnc'])
-    assert none[-1, 0] == pytest.approx(SPAN_S, abs=0.02) and gnc[-1, 0] == none[-1, 0]
-    window = SPAN_S - 10.0  # the largest rate over the last 10 s: a libration's rate passes 0
-    rate_none = none[none[:, 0] >= window, 1].max()
-    rate_gnc = gnc[gnc[:, 0] >= window, 1].max()
-    print(f'largest target rate over {window:g}-{SPAN_S:g} s: no control {rate_none:.2f} '
-          f'deg/s, example GNC node {rate_gnc:.2f} deg/s (from 15)')
-    # 15.5 deg/s without control (a lockstep run without commands: the same on every run).
-    # The example flies the built-in detumble law (capture/detumble.py) on truth here, one
-    # control period behind the state it reads: in-process that law leaves 8.49 deg/s over
-    # 30-40 s of this mission (0.55 of 15.5, its start at 7.7 s), the example 7.21 (0.46;
-    # lockstep runs are bit-identical, so the figure is the same on every run); 0.6 fails a
-    # node that does not control (1.0) or one whose law has not started by 20 s
-    assert rate_none == pytest.approx(15.5, abs=0.05)
-    assert rate_gnc < 0.6 * rate_none
-    # it flew through the interface: its commands are in the bag, every one taken (the bag's
-    # last diagnostics, at the run's end: as many received as the bag holds, none refused)
-    gnc_bag = results['gnc']
-    assert len(gnc_bag[resolved(CHASER_WRENCH)]) > 1000
-    counts = _commands_in_bag(gnc_bag[DIAGNOSTICS][-1][1])
-    assert int(counts['wrench_received']) == len(gnc_bag[resolved(CHASER_WRENCH)])
-    assert int(counts['winch_received']) == len(gnc_bag[resolved(WINCH_TENSION)])
-    assert counts['rejected'] == '0', counts['last_rejection']
-    assert resolved(CHASER_WRENCH) not in results['none']
 
 
 def _commands_in_bag(diag) -> dict:
