@@ -161,6 +161,62 @@ def test_a_simulated_bag_carries_the_state_topics_as_the_node_publishes_them(tmp
     assert line.position[0] == rig['closing_rest_length_m'] < 20.0  # the line has closed
 
 
+# -- log.extra_topics changed between runs --------------------------------------------------------
+
+PROBE_A, PROBE_B = '/tethernet_test/probe_a', '/tethernet_test/probe_b'
+
+
+def _bag_of(path: Path) -> dict:
+    """Topic -> [decoded message] of one run log directory."""
+    (mcap,) = path.glob('*.mcap')
+    out: dict = {}
+    with open(mcap, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append(msg)
+    return out
+
+
+def _stepped_to_end(node: Node, publish) -> None:
+    """Launch, publish, and step the lockstep run until it has finished."""
+    assert node.trigger(LAUNCH).success
+    publish()
+    while 'finished' not in (answer := node.trigger(STEP)).message:
+        assert answer.success, answer.message
+
+
+def test_a_recorded_topic_changed_at_reset_is_logged_from_the_next_run_and_the_old_one_not():
+    """log.extra_topics changed between runs: the new run's bag has the newly listed topic
+    and not the one dropped, whose subscription stays (destroying it while the executor
+    waited on it crashed rclpy's wait set) but whose messages are no longer taken; without
+    that check they would reach the winch as commands."""
+    node = Node('node.lockstep:=true', 'solver.duration_s:=0.5', 'node.step_periods:=5',
+                f'log.extra_topics:={PROBE_A}:std_msgs/msg/Float64')
+    try:
+        pubs = {t: node.client.node.create_publisher(Float64, t, 10) for t in (PROBE_A, PROBE_B)}
+
+        def wait_matched(topic):
+            deadline = time.monotonic() + 15.0
+            while not pubs[topic].get_subscription_count():
+                assert time.monotonic() < deadline, f'the node never subscribed to {topic}'
+                time.sleep(0.01)  # polling the graph: no event exists for a match
+
+        wait_matched(PROBE_A)
+        _stepped_to_end(node, lambda: pubs[PROBE_A].publish(Float64(data=1.0)))
+        result = node.client.set_parameter('log.extra_topics', f'{PROBE_B}:std_msgs/msg/Float64')
+        assert result.successful, result.reason
+        assert node.trigger(RESET).success
+        wait_matched(PROBE_B)
+        _stepped_to_end(node, lambda: (pubs[PROBE_A].publish(Float64(data=2.0)),
+                                       pubs[PROBE_B].publish(Float64(data=3.0))))
+    finally:
+        node.close()
+    first, second = (_bag_of(p) for p in sorted(d for d in node.logs.iterdir() if d.is_dir()))
+    assert [m.data for m in first[PROBE_A]] == [1.0] and PROBE_B not in first
+    assert [m.data for m in second[PROBE_B]] == [3.0] and PROBE_A not in second
+    assert resolved(WINCH_TENSION) not in second  # no command taken from it
+
+
 # -- state topics, step, commands -------------------------------------------------------------
 
 @pytest.fixture(scope='module')

@@ -456,7 +456,7 @@ def self_contact(net, state, contact, dt):
         if -gap > worst:
             worst = -gap
         if count == cap:
-            geo, node = _grown(geo), _grown(node)
+            geo, node = grown(geo), grown(node)
             cap *= 2
         geo[count, 0] = s
         geo[count, 1] = u
@@ -504,7 +504,7 @@ def self_contact(net, state, contact, dt):
 
 
 @njit(cache=True, boundscheck=False)
-def _grown(a):
+def grown(a):
     """A copy of the 2-d array `a` with twice its rows (the first half `a`)."""
     out = np.empty((2 * a.shape[0], a.shape[1]), a.dtype)
     out[:a.shape[0]] = a
@@ -512,15 +512,21 @@ def _grown(a):
 
 
 @njit(cache=True, boundscheck=False)
-def closing_reach(v, a, b, c, d, dt):
-    """2 dt max |v_i - v_j|, i in (a, b), j in (c, d): twice what segments a-b and c-d can
-    close in one step at their nodes' velocities (m)."""
+def corner_speed(v, a, b, c, d):
+    """The largest |v_i - v_j| over i in (a, b), j in (c, d) (m/s)."""
     top = 0.0
     for i in (a, b):
         for j in (c, d):
             top = max(top, (v[i, 0] - v[j, 0]) ** 2 + (v[i, 1] - v[j, 1]) ** 2
                       + (v[i, 2] - v[j, 2]) ** 2)
-    return 2.0 * dt * math.sqrt(top)
+    return math.sqrt(top)
+
+
+@njit(cache=True, boundscheck=False)
+def closing_reach(v, a, b, c, d, dt):
+    """2 dt max |v_i - v_j|, i in (a, b), j in (c, d): twice what segments a-b and c-d can
+    close in one step at their nodes' velocities (m)."""
+    return 2.0 * dt * corner_speed(v, a, b, c, d)
 
 
 @njit(cache=True, boundscheck=False)
@@ -533,7 +539,7 @@ def _relax(v, geo, node, acc, k, mu, dt):
     rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
     rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
     vn = rvx * nx + rvy * ny + rvz * nz
-    wa, wb, wc, wd, w = geo[k, 6], geo[k, 7], geo[k, 8], geo[k, 9], geo[k, 10]
+    w = geo[k, 10]
     if w <= 0.0:
         return False
     target_vn = -gap / dt if gap >= 0.0 else -PUSHOUT * gap / dt
@@ -542,6 +548,17 @@ def _relax(v, geo, node, acc, k, mu, dt):
     acc[k] = total
     if total <= 0.0:
         return False
+    apply_impulse(v, geo, node, k, jn, rvx, rvy, rvz, vn, mu)
+    return True
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def apply_impulse(v, geo, node, k, jn, rvx, rvy, rvz, vn, mu):
+    """Contact k's normal impulse jn (its geometry in geo[k], its nodes node[k], its relative
+    velocity rv and normal part vn before it) with Coulomb friction, at most mu jn against
+    the tangential relative velocity, applied to its four nodes' velocities."""
+    nx, ny, nz, w = geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 10]
+    a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
     jx = jn * nx
     jy = jn * ny
     jz = jn * nz
@@ -554,6 +571,7 @@ def _relax(v, geo, node, acc, k, mu, dt):
         jx -= jt * tx
         jy -= jt * ty
         jz -= jt * tz
+    wa, wb, wc, wd = geo[k, 6], geo[k, 7], geo[k, 8], geo[k, 9]
     v[a, 0] += wa * jx
     v[a, 1] += wa * jy
     v[a, 2] += wa * jz
@@ -566,7 +584,6 @@ def _relax(v, geo, node, acc, k, mu, dt):
     v[d, 0] -= wd * jx
     v[d, 1] -= wd * jy
     v[d, 2] -= wd * jz
-    return True
 
 
 def element_radius(model: NetModel, cfg: Config) -> np.ndarray:

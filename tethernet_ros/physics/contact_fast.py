@@ -32,7 +32,10 @@ from tethernet_ros.physics.contact import (
     S_ACTIVE,
     S_CANDIDATES,
     S_MAX_PENETRATION,
+    apply_impulse,
     closest_params,
+    corner_speed,
+    grown,
     lines_apart,
     point,
 )
@@ -91,7 +94,7 @@ def fast_contact(net, state, contact, dt):
         # near: the same bounds from the nodes' relative displacements and velocities
         # (the gap changes by at most the largest of its corners' relative displacements)
         gap_bound = gaps[p] - _corner_max(x, x_prev, a, b, c, d)
-        reach = dt * _corner_speed(v, a, b, c, d) + slop
+        reach = dt * corner_speed(v, a, b, c, d) + slop
         gaps[p] = gap_bound
         if gap_bound > reach:
             continue
@@ -132,7 +135,7 @@ def fast_contact(net, state, contact, dt):
         elif -gap > worst:
             worst = -gap
         if count == cap:
-            geo, node = _grown(geo), _grown(node)
+            geo, node = grown(geo), grown(node)
             cap *= 2
         wa = (1 - s) * inv_mass[a]
         wb = s * inv_mass[b]
@@ -191,25 +194,6 @@ def _corner_max(y, y0, a, b, c, d):
 
 
 @njit(cache=True, boundscheck=False)
-def _corner_speed(v, a, b, c, d):
-    """The largest |v_i - v_j| over i in (a, b), j in (c, d) (m/s)."""
-    top = 0.0
-    for i in (a, b):
-        for j in (c, d):
-            top = max(top, (v[i, 0] - v[j, 0]) ** 2 + (v[i, 1] - v[j, 1]) ** 2
-                      + (v[i, 2] - v[j, 2]) ** 2)
-    return math.sqrt(top)
-
-
-@njit(cache=True, boundscheck=False)
-def _grown(a):
-    """A copy of the 2-d array `a` with twice its rows (the first half `a`)."""
-    out = np.empty((2 * a.shape[0], a.shape[1]), a.dtype)
-    out[:a.shape[0]] = a
-    return out
-
-
-@njit(cache=True, boundscheck=False)
 def _relax(v, geo, node, acc, k, mu, dt):
     """One sequential-impulse update of contact k (`contact._relax`'s); returns by how much
     it changed the contact's normal velocity (m/s, 0 if not at all)."""
@@ -229,29 +213,5 @@ def _relax(v, geo, node, acc, k, mu, dt):
     acc[k] = total
     if jn == 0.0:
         return 0.0
-    jx = jn * nx
-    jy = jn * ny
-    jz = jn * nz
-    tx = rvx - vn * nx
-    ty = rvy - vn * ny
-    tz = rvz - vn * nz
-    vt = math.sqrt(tx * tx + ty * ty + tz * tz)
-    if vt > 1e-12 and mu > 0.0 and jn > 0.0:
-        jt = min(vt / w, mu * jn) / vt
-        jx -= jt * tx
-        jy -= jt * ty
-        jz -= jt * tz
-    wa, wb, wc, wd = geo[k, 6], geo[k, 7], geo[k, 8], geo[k, 9]
-    v[a, 0] += wa * jx
-    v[a, 1] += wa * jy
-    v[a, 2] += wa * jz
-    v[b, 0] += wb * jx
-    v[b, 1] += wb * jy
-    v[b, 2] += wb * jz
-    v[c, 0] -= wc * jx
-    v[c, 1] -= wc * jy
-    v[c, 2] -= wc * jz
-    v[d, 0] -= wd * jx
-    v[d, 1] -= wd * jy
-    v[d, 2] -= wd * jz
+    apply_impulse(v, geo, node, k, jn, rvx, rvy, rvz, vn, mu)
     return abs(jn) * w

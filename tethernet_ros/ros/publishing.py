@@ -94,21 +94,25 @@ class Publishing:
             self.get_logger().info(f'logging this run to {self.log.path}')
 
     def _record_topics(self, cfg: Config) -> None:
-        """Subscribe to log.extra_topics (at a build that changes them: the subscriptions of
-        the last dropped; kept when unchanged, since destroying a subscription while the
-        executor waits on it can crash rclpy's wait set); their messages are queued with the
-        commands and logged as they are taken. ConfigError if a type is not installed."""
+        """Subscribe to log.extra_topics: one subscription per topic and type, made at the
+        first build that lists it and kept for the node's life (destroying a subscription
+        while the executor waits on it can crash rclpy's wait set); a message is queued with
+        the commands, and logged as it is taken, only while its topic and type are listed.
+        ConfigError if a type is not installed."""
         recorded = recorded_topics(cfg.log.extra_topics) if cfg.log.enabled else {}
-        if recorded == self._recorded and len(self._recorded_subs) == len(recorded):
-            return
-        kinds = {topic: message_class(kind) for topic, kind in recorded.items()}
-        for sub in self._recorded_subs:
-            self.destroy_subscription(sub)
+        kinds = {topic: message_class(kind) for topic, kind in recorded.items()
+                 if (topic, kind) not in self._recorded_subs}
+        for topic, kind in kinds.items():
+            self._recorded_subs[topic, recorded[topic]] = self.create_subscription(
+                kind, topic, lambda data, key=(topic, recorded[topic]): self._queue_recorded(
+                    key, data), RECORDED, raw=True, callback_group=self._intake_group)
         self._recorded = recorded
-        self._recorded_subs = [
-            self.create_subscription(kind, topic, lambda data, topic=topic: self._queue(
-                topic, data), RECORDED, raw=True, callback_group=self._intake_group)
-            for topic, kind in kinds.items()]
+
+    def _queue_recorded(self, key: tuple[str, str], data: bytes) -> None:
+        """A message of a recorded topic: queued if its topic and type are listed now."""
+        topic, kind = key
+        if self._recorded.get(topic) == kind:
+            self._queue(topic, data)
 
     def close_log(self) -> None:
         """Finalise the run log (summary and index), with the run's state as its result."""

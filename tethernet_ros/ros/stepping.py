@@ -160,7 +160,7 @@ class Stepping:
         before it is taken first, in the order sent (their callbacks queue them; the loop
         takes the queue): a GNC node's answer to a state is logged at that state's time."""
         if self.cfg.node.lockstep:
-            for sub in self._command_subs + self._recorded_subs:
+            for sub in [*self._command_subs, *self._recorded_subs.values()]:
                 for data in take_delivered(sub):
                     sub.callback(data)
         with self._locked():
