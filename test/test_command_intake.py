@@ -1,5 +1,5 @@
-"""The GNC command intake (ros/commands.py) without ROS (issue 30, item 3): a real run takes what
-`Commands` hands it, and capture_node's control period is `Commands.update` before each record
+"""The GNC command intake (control/intake.py) without ROS (issue 30, item 3): a real run takes
+what `Commands` hands it, and capture_node's control period is `Commands.update` before each record
 interval (ros/stepping.py `_control`, with node.command_timeout_s and node.command_fallback). What
 the run flies is read from its rig: the chaser's force and torque and the winch's setpoint."""
 import math
@@ -9,8 +9,8 @@ import pytest
 
 from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
+from tethernet_ros.control.intake import BUILTIN, ZERO, Commands
 from tethernet_ros.ros import bodies
-from tethernet_ros.ros.commands import BUILTIN, ZERO, Commands
 
 MISSION = 'config/default.yaml'
 TIMEOUT_S = 0.05  # five record intervals of 10.5 ms: the fallback comes at the fifth period

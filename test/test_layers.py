@@ -11,15 +11,16 @@ PACKAGE = ROOT / 'tethernet_ros'
 ALLOWED = {
     'base': set(),
     'physics': set(),
-    'capture': {'physics'},
-    'logs': {'physics', 'capture'},
-    'plots': {'physics', 'capture', 'logs'},
-    'live': {'physics', 'capture'},
-    'ros': {'physics', 'capture', 'logs', 'live'},
-    'rehearsal': {'physics', 'capture', 'logs', 'plots', 'live', 'ros'},
-    'cli': {'physics', 'capture', 'logs', 'plots', 'live', 'ros', 'rehearsal'},
+    'control': {'physics'},
+    'capture': {'physics', 'control'},
+    'logs': {'physics', 'control', 'capture'},
+    'plots': {'physics', 'control', 'capture', 'logs'},
+    'live': {'physics', 'control', 'capture'},
+    'ros': {'physics', 'control', 'capture', 'logs', 'live'},
+    'rehearsal': {'physics', 'control', 'capture', 'logs', 'plots', 'live', 'ros'},
+    'cli': {'physics', 'control', 'capture', 'logs', 'plots', 'live', 'ros', 'rehearsal'},
 }
-ROS_FREE = ('physics', 'capture', 'logs', 'live')
+ROS_FREE = ('physics', 'control', 'capture', 'logs', 'live')
 
 
 def _layer(parts: list[str]) -> str:

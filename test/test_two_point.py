@@ -4,10 +4,11 @@ about the centre-to-bridle axis that one tether cannot exert."""
 import numpy as np
 import pytest
 
-from tethernet_ros.capture.command import Command, control_limits, saturate
 from tethernet_ros.capture.detumble import Sense
 from tethernet_ros.capture.two_point import Pair, swings, twist_error_rad, two_point_command
 from tethernet_ros.config import Config, load_config
+from tethernet_ros.control.command import Command, control_limits, saturate
+from tethernet_ros.control.intake import Commands
 from tethernet_ros.errors import ConfigError
 from tethernet_ros.physics.contact import N_BOUNDS, N_FRAME, N_STATS
 from tethernet_ros.physics.model import build_model
@@ -38,7 +39,6 @@ from tethernet_ros.physics.tether import (
     S_PEAK,
     elastic_energy,
 )
-from tethernet_ros.ros.commands import Commands
 
 EA_N = 187.0   # the default 2 mm main tether
 L_M = 20.0     # bridle midpoint to the spools' midpoint along x

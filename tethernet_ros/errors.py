@@ -13,6 +13,10 @@ class InputError(TethernetError):
     """A command's argument, input file or environment variable is unusable (names it)."""
 
 
+class RunStateError(TethernetError):
+    """A launch, pause or command that does not fit the run's state; nothing changed."""
+
+
 class ModelError(TethernetError):
     """The model cannot be built or stepped as asked (e.g. an unstable dt)."""
 

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.capture.command import Command
 from tethernet_ros.config import Config, DetumbleConfig
+from tethernet_ros.control.command import Command
 
 ENVELOPE_S = 10.0  # residual_rate_deg_s, axial_rate_deg_s: the largest over this last span
 SHARES_EVERY_S = 1.0  # the outcome's series of the momentum shares (the bag: every instant)

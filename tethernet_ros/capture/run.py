@@ -38,18 +38,10 @@ from __future__ import annotations
 
 import math
 from array import array
+from dataclasses import replace
 
 import numpy as np
 
-from tethernet_ros.capture.command import (
-    Command,
-    control_limits,
-    saturate,
-    saturate_norm,
-    saturate_setpoint,
-    scalar,
-    vector,
-)
 from tethernet_ros.capture.detumble import (
     REACH_KEYS,
     SHARES_EVERY_S,
@@ -77,7 +69,8 @@ from tethernet_ros.capture.outcome import SECURED as R_SECURED
 from tethernet_ros.capture.outcome import WING_STRIKE as R_WING_STRIKE
 from tethernet_ros.capture.two_point import Pair, two_point_command
 from tethernet_ros.config import Config, detumble_refusal
-from tethernet_ros.errors import DivergenceError, TethernetError
+from tethernet_ros.control.command import Command, checked, control_limits, saturate, saturate_parts
+from tethernet_ros.errors import DivergenceError, RunStateError
 from tethernet_ros.interface import CONTROL_MODES
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver, steps_per_interval
@@ -98,10 +91,6 @@ CLOSING, SECURED, TOWING, RELEASED = 'closing', 'secured', 'towing', 'released'
 PAUSABLE = (DEPLOYING, CONTACT, CAPTURED, WING_STRIKE, CLOSING, SECURED, TOWING, RELEASED)
 STATE_OF_RESULT = {R_CAPTURED: CAPTURED, R_WING_STRIKE: WING_STRIKE, R_MISSED: MISSED,
                    NO_WRAP: ENDED, R_SECURED: SECURED, R_RELEASED: RELEASED}
-
-
-class RunStateError(TethernetError):
-    """A launch or pause that does not fit the run's state; nothing changed."""
 
 
 class CaptureRun:
@@ -287,16 +276,9 @@ class CaptureRun:
         """The command in force (external parts over the built-in ones), saturated, to the
         chaser and the winch."""
         builtin, mode = self._builtin_command()
-        ext, raw = self._external, self._asked
-        command, _ = saturate(Command(ext.get('force_n', builtin.force_n),
-                                      ext.get('torque_nm', builtin.torque_nm),
-                                      ext.get('winch_tension_n', builtin.winch_tension_n),
-                                      ext.get('winch2_tension_n', builtin.winch2_tension_n)),
-                              self._limits)
-        asked = Command(raw.get('force_n', builtin.force_n),
-                        raw.get('torque_nm', builtin.torque_nm),
-                        raw.get('winch_tension_n', builtin.winch_tension_n),
-                        raw.get('winch2_tension_n', builtin.winch2_tension_n))
+        ext = self._external
+        command, _ = saturate(replace(builtin, **ext), self._limits)
+        asked = replace(builtin, **self._asked)
         rig = self.solver.rig
         rig.set_wrench(command.force_n, command.torque_nm)
         rig.set_winch_setpoint(command.winch_tension_n)
@@ -366,33 +348,13 @@ class CaptureRun:
         RunStateError before launch, after the run finished or without a chaser; InputError
         naming the field for NaN, infinities or a wrong shape (nothing changes then)."""
         self._check_commandable('command')
-        asked: dict[str, np.ndarray | float] = {}
-        if force_n is not None:
-            asked['force_n'] = vector('force_n', force_n)
-        if torque_nm is not None:
-            asked['torque_nm'] = vector('torque_nm', torque_nm)
-        if winch_tension_n is not None:
-            asked['winch_tension_n'] = scalar('winch_tension_n', winch_tension_n)
+        asked = checked(force_n=force_n, torque_nm=torque_nm, winch_tension_n=winch_tension_n)
         if winch2_tension_n is not None:
             if self.solver.rig.tether2 is None:
                 raise RunStateError('cannot command winch2_tension_n: one main tether '
                                     '(tether.attachments is 1)')
-            asked['winch2_tension_n'] = scalar('winch2_tension_n', winch2_tension_n)
-        parts: dict[str, np.ndarray | float] = {}
-        clipped = {'force_clipped': False, 'torque_clipped': False, 'winch_clipped': False}
-        if 'force_n' in asked:
-            parts['force_n'], clipped['force_clipped'] = saturate_norm(
-                asked['force_n'], self._limits['max_force_n'])
-        if 'torque_nm' in asked:
-            parts['torque_nm'], clipped['torque_clipped'] = saturate_norm(
-                asked['torque_nm'], self._limits['max_torque_nm'])
-        if 'winch_tension_n' in asked:
-            parts['winch_tension_n'], clipped['winch_clipped'] = saturate_setpoint(
-                asked['winch_tension_n'], self._limits)
-        if 'winch2_tension_n' in asked:
-            parts['winch2_tension_n'], clip2 = saturate_setpoint(asked['winch2_tension_n'],
-                                                                 self._limits)
-            clipped['winch_clipped'] = clipped['winch_clipped'] or clip2
+            asked.update(checked(winch2_tension_n=winch2_tension_n))
+        parts, clipped = saturate_parts(asked, self._limits)
         self._external.update(parts)
         self._asked.update(asked)
         self._apply_control()

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.capture.command import Command
 from tethernet_ros.capture.detumble import Sense, detumble_command
 from tethernet_ros.config import Config
+from tethernet_ros.control.command import Command
 
 OMEGA_REF_RAD_S = math.radians(1.0)  # rate about the line at which the twist is full (90 deg)
 

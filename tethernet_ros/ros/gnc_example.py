@@ -46,7 +46,6 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
-from tethernet_ros.capture.command import Command, control_limits, saturate
 from tethernet_ros.capture.detumble import Sense, detumble_command
 from tethernet_ros.capture.estimator import (
     Estimate,
@@ -56,6 +55,7 @@ from tethernet_ros.capture.estimator import (
     quat_rotation,
 )
 from tethernet_ros.config import recorded_topics
+from tethernet_ros.control.command import Command, control_limits, saturate
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros.gnc_io import odometry_arrays, remote_config, stamp_ns
 

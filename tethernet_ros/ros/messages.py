@@ -197,7 +197,7 @@ def diagnostics(level: bytes, state: str, values: dict, time_s: float) -> Diagno
 def commands_status(counts: dict[str, int], last_rejection: str, timeout_s: float,
                     fallback: str) -> DiagnosticStatus:
     """The commands' DiagnosticStatus: how many were received, refused (by reason), clipped
-    and timed out in this run (ros/commands.py); WARN once one was refused."""
+    and timed out in this run (control/intake.py); WARN once one was refused."""
     refused = sum(v for k, v in counts.items() if k.startswith('rejected_'))
     values = {**counts, 'rejected': refused, 'timeout_s': timeout_s, 'fallback': fallback}
     if last_rejection:

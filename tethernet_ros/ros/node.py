@@ -6,7 +6,7 @@ lockstep's `~/step`, parameters applied between ticks) is ros/stepping.py's, the
 log, the live view and the diagnostics are ros/publishing.py's (names in tethernet_ros.interface;
 see docs/interface.md's generated tables). The run's rules and states are CaptureRun's
 (capture/run.py), the pacing is Pacer's (ros/pacer.py), the user's commands are checked and
-held by ros/commands.py (docs/gnc.md).
+held by control/intake.py (docs/gnc.md).
 
 Callback groups on a MultiThreadedExecutor: the tick; the services; the command subscriptions
 with `~/step` (a lockstep step first takes every command already delivered, in the order sent).
@@ -36,11 +36,11 @@ from std_srvs.srv import SetBool, Trigger
 from tethernet_ros import interface as names
 from tethernet_ros.capture.run import DIVERGED, CaptureRun, RunStateError
 from tethernet_ros.config import Config
+from tethernet_ros.control.intake import Commands
 from tethernet_ros.errors import ConfigError, ModelError
 from tethernet_ros.logs.writer import RunLog
 from tethernet_ros.physics import kernels
 from tethernet_ros.ros import bodies
-from tethernet_ros.ros.commands import Commands
 from tethernet_ros.ros.pacer import Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 from tethernet_ros.ros.publishing import RELIABLE, TRANSITIONS, WALL_PARTS, Publishing
@@ -66,8 +66,8 @@ class CaptureNode(Stepping, Publishing, Node):
         steps_group = MutuallyExclusiveCallbackGroup()
         service_group = MutuallyExclusiveCallbackGroup()
         self._intake_group = intake_group = MutuallyExclusiveCallbackGroup()
-        self._recorded: dict[str, str] = {}  # log.extra_topics: topic -> type, and their
-        self._recorded_subs: list = []  # subscriptions (made at a build that changes them)
+        self._recorded: dict[str, str] = {}  # log.extra_topics as listed now: topic -> type
+        self._recorded_subs: dict = {}  # (topic, type) -> subscription, kept once made
         self._create_publishers()
         for kind, name, callback, group in (
                 (Trigger, names.LAUNCH, self._on_launch, service_group),

@@ -1,6 +1,8 @@
-"""The capture layer's command model: what a controller may ask of the chaser and the main
-tether's winch, checked and saturated at the documented limits (docs/gnc.md, "Commands and
-limits"). Pure functions; `CaptureRun.command` holds the result until replaced.
+"""The command model: what a controller may ask of the chaser and the main tether's winch,
+checked and saturated at the documented limits (docs/gnc.md, "Commands and limits"). Pure
+functions; every law returns a Command, `CaptureRun` saturates the one in force and holds an
+external one until replaced, control/intake.py checks a GNC node's commands with `vector` and
+`scalar`.
 
 A command is a chaser force and torque (3-vectors, launcher frame, N and N m, at the chaser's
 centre of mass) and the winch's tension setpoint (N), with tether.attachments 2 the second
@@ -77,6 +79,43 @@ def saturate_setpoint(tension_n: float, limits: dict[str, float]) -> tuple[float
     lo, hi = limits['winch_setpoint_min_n'], limits['winch_setpoint_max_n']
     out = min(hi, max(lo, tension_n))
     return out, out != tension_n
+
+
+def checked(*, force_n=None, torque_nm=None, winch_tension_n=None, winch2_tension_n=None
+            ) -> dict[str, np.ndarray | float]:
+    """The parts given (not None) by Command's field names, each checked (`vector`,
+    `scalar`: InputError naming the field)."""
+    asked: dict[str, np.ndarray | float] = {}
+    if force_n is not None:
+        asked['force_n'] = vector('force_n', force_n)
+    if torque_nm is not None:
+        asked['torque_nm'] = vector('torque_nm', torque_nm)
+    if winch_tension_n is not None:
+        asked['winch_tension_n'] = scalar('winch_tension_n', winch_tension_n)
+    if winch2_tension_n is not None:
+        asked['winch2_tension_n'] = scalar('winch2_tension_n', winch2_tension_n)
+    return asked
+
+
+def saturate_parts(asked: dict[str, np.ndarray | float], limits: dict[str, float]
+                   ) -> tuple[dict[str, np.ndarray | float], dict[str, bool]]:
+    """The parts of `checked` within the limits, and what was clipped (False for parts not
+    given; either winch's clipping is `winch_clipped`)."""
+    parts: dict[str, np.ndarray | float] = {}
+    clipped = {'force_clipped': False, 'torque_clipped': False, 'winch_clipped': False}
+    if 'force_n' in asked:
+        parts['force_n'], clipped['force_clipped'] = saturate_norm(asked['force_n'],
+                                                                   limits['max_force_n'])
+    if 'torque_nm' in asked:
+        parts['torque_nm'], clipped['torque_clipped'] = saturate_norm(asked['torque_nm'],
+                                                                      limits['max_torque_nm'])
+    if 'winch_tension_n' in asked:
+        parts['winch_tension_n'], clipped['winch_clipped'] = saturate_setpoint(
+            asked['winch_tension_n'], limits)
+    if 'winch2_tension_n' in asked:
+        parts['winch2_tension_n'], clip2 = saturate_setpoint(asked['winch2_tension_n'], limits)
+        clipped['winch_clipped'] = clipped['winch_clipped'] or clip2
+    return parts, clipped
 
 
 def saturate(command: Command, limits: dict[str, float]) -> tuple[Command, dict[str, bool]]:

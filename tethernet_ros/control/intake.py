@@ -1,4 +1,5 @@
-"""The user's GNC commands to a run: checked, held, timed out and counted. No ROS.
+"""A GNC node's commands to a run: checked, held, timed out and counted (capture_node's
+intake; no ROS).
 
 Two commands, each held until replaced (docs/gnc.md, "Commands"):
 - the chaser's wrench: force (N) and torque (N m) in frame `launcher` or in the chaser's
@@ -14,13 +15,12 @@ force or torque; the winch back to the mission's tension setpoint).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.capture.run import RunStateError
-from tethernet_ros.errors import InputError
+from tethernet_ros.control.command import scalar, vector
+from tethernet_ros.errors import InputError, RunStateError
 from tethernet_ros.interface import CHASER_FRAME, FRAME_ID, WRENCH_FRAMES
 
 BUILTIN, ZERO = 'builtin', 'zero'
@@ -65,10 +65,10 @@ class Commands:
     def wrench(self, run, frame_id: str, force, torque, chaser_rotation: np.ndarray) -> str:
         """A wrench command received now; '' if taken, else why it was refused."""
         self.counts['wrench_received'] += 1
-        force, torque = np.asarray(force, float), np.asarray(torque, float)
-        if not (np.isfinite(force).all() and np.isfinite(torque).all()):
-            return self._reject('rejected_not_finite', f'wrench refused: not finite (force '
-                                f'{force.tolist()}, torque {torque.tolist()})')
+        try:
+            force, torque = vector('force_n', force), vector('torque_nm', torque)
+        except InputError as exc:
+            return self._reject('rejected_not_finite', f'wrench refused: {exc}')
         if frame_id not in WRENCH_FRAMES:
             return self._reject('rejected_frame', f'wrench refused: frame_id "{frame_id}" '
                                 f'unknown; allowed: {", ".join(WRENCH_FRAMES)}')
@@ -82,10 +82,11 @@ class Commands:
         """A winch tension setpoint received now (`second`: the second tether's); '' if
         taken, else why it was refused."""
         self.counts['winch_received'] += 1
-        if not math.isfinite(tension_n):
-            return self._reject('rejected_not_finite',
-                                f'winch command refused: not finite ({tension_n})')
-        held = _Held(None, None, float(tension_n), FRAME_ID, run.time_s, second)
+        try:
+            tension_n = scalar('winch2_tension_n' if second else 'winch_tension_n', tension_n)
+        except InputError as exc:
+            return self._reject('rejected_not_finite', f'winch command refused: {exc}')
+        held = _Held(None, None, tension_n, FRAME_ID, run.time_s, second)
         why = self._send(run, held, None)
         if not why:
             if second:
