@@ -3,13 +3,9 @@ closing, and the outcome keys' rules. The detumbling itself: test_hold.py."""
 import numpy as np
 import pytest
 
-from tethernet_ros.capture.detumble import (
+from tethernet_ros.capture.detumble_outcome import (
     ENVELOPE_S,
-    Sense,
     axial_rate_deg_s,
-    detumble_command,
-    lever_offset_m,
-    line_and_swing,
     momentum_shares,
     out_of_reach,
     rate_envelope,
@@ -17,6 +13,9 @@ from tethernet_ros.capture.detumble import (
 )
 from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
+from tethernet_ros.control.detumble import detumble_command, lever_offset_m
+from tethernet_ros.control.law import DetumbleLaw, TwoPointLaw, builtin_law
+from tethernet_ros.control.sense import Sense, line_and_swing
 from tethernet_ros.errors import ConfigError, ConfigWarning
 
 MISSION = 'config/default.yaml'
@@ -72,6 +71,25 @@ def test_the_thrust_matches_the_mean_tension_and_holds_the_separation():
     assert np.allclose(held.force_n, [-expected, 0, 0])
     closer = detumble_command(cfg, sense(omega=(0, 0, 0), chaser=(-35.0, 0, 0)), 40.0)
     assert -closer.force_n[0] > expected  # too close: thrust harder away
+
+
+def test_the_law_interface_holds_the_separation_of_its_first_sense():
+    """DetumbleLaw (control/law.py, what CaptureRun and the example node fly) is
+    detumble_command at the centres' distance of the first Sense it gets, kept after."""
+    cfg = load_config(MISSION)
+    law = DetumbleLaw(cfg)
+    first = law.command(sense(omega=(0, 0, 0)))  # the centres 40 m apart
+    assert law.separation_ref_m == 40.0
+    assert np.array_equal(first.force_n, detumble_command(cfg, sense(omega=(0, 0, 0)),
+                                                          40.0).force_n)
+    closer = law.command(sense(omega=(0, 0, 0), chaser=(-35.0, 0, 0)))  # still held at 40 m
+    assert law.separation_ref_m == 40.0
+    assert np.array_equal(closer.force_n, detumble_command(
+        cfg, sense(omega=(0, 0, 0), chaser=(-35.0, 0, 0)), 40.0).force_n)
+    assert isinstance(builtin_law(cfg), DetumbleLaw) and not isinstance(builtin_law(cfg),
+                                                                        TwoPointLaw)
+    two = load_config(MISSION, ['tether.attachments=2'])
+    assert isinstance(builtin_law(two), TwoPointLaw)
 
 
 def test_the_separation_damping_opposes_the_relative_velocity():

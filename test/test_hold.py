@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tethernet_ros.capture.detumble import out_of_reach
+from tethernet_ros.capture.detumble_outcome import out_of_reach
 from tethernet_ros.capture.run import CLOSING, SECURED, TOWING, CaptureRun, RunStateError
 from tethernet_ros.capture.simulation import simulate
 from tethernet_ros.config import load_config

@@ -503,7 +503,7 @@ def test_the_outcome_and_the_bag_carry_the_shares_over_time_and_the_axial_rate(t
     import numpy as np
     from scipy.spatial.transform import Rotation
 
-    from tethernet_ros.capture.detumble import ENVELOPE_S, SHARES_EVERY_S
+    from tethernet_ros.capture.detumble_outcome import ENVELOPE_S, SHARES_EVERY_S
     bag, outcome = towed_log
     shares = outcome['momentum_shares']
     assert outcome['result'] == 'secured' and outcome['closed_s'] < TOWED_S - 4.0

@@ -4,11 +4,11 @@ about the centre-to-bridle axis that one tether cannot exert."""
 import numpy as np
 import pytest
 
-from tethernet_ros.capture.detumble import Sense
-from tethernet_ros.capture.two_point import Pair, swings, twist_error_rad, two_point_command
 from tethernet_ros.config import Config, load_config
 from tethernet_ros.control.command import Command, control_limits, saturate
 from tethernet_ros.control.intake import Commands
+from tethernet_ros.control.sense import Pair, Sense
+from tethernet_ros.control.two_point import swings, twist_error_rad, two_point_command
 from tethernet_ros.errors import ConfigError
 from tethernet_ros.physics.contact import N_BOUNDS, N_FRAME, N_STATS
 from tethernet_ros.physics.model import build_model

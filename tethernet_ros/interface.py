@@ -125,9 +125,9 @@ MARKER_TETHERS, MARKER_NODES, MARKER_BLOCKS, MARKER_TARGET_BOXES = 0, 1, 2, 10
 MARKER_CLOSING_LINE, MARKER_MAIN_TETHER, MARKER_CHASER = 0, 0, 1
 
 # `~/metrics`: name[k] labels position[k], in this order (0/1 flags, -1 for unknown times;
-# momentum_along_line to target_axial_rate_deg_s, capture/detumble.py's out_of_reach, from the
-# line's closing on; the last two, with towing.net_model rigid, the net asleep now and the share
-# of the run's time it has been; new names go at the end: indices do not move)
+# momentum_along_line to target_axial_rate_deg_s, capture/detumble_outcome.py's out_of_reach,
+# from the line's closing on; the last two, with towing.net_model rigid, the net asleep now and
+# the share of the run's time it has been; new names go at the end: indices do not move)
 METRIC_NAMES = ('launch_distance_m', 'long_side_m', 'short_side_m', 'area_m2',
                 'perimeter_area_m2', 'first_contact_s', 'wrapped', 'wing_strike', 'missed',
                 'target_spin_deg_s', 'peak_contact_force_n', 'closed', 'closing_tension_n',

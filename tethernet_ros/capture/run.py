@@ -42,11 +42,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from tethernet_ros.capture.detumble import (
+from tethernet_ros.capture.detumble_outcome import (
     REACH_KEYS,
     SHARES_EVERY_S,
-    Sense,
-    detumble_command,
     momentum_shares,
     out_of_reach,
     rate_envelope,
@@ -67,23 +65,16 @@ from tethernet_ros.capture.outcome import (
 from tethernet_ros.capture.outcome import RELEASED as R_RELEASED
 from tethernet_ros.capture.outcome import SECURED as R_SECURED
 from tethernet_ros.capture.outcome import WING_STRIKE as R_WING_STRIKE
-from tethernet_ros.capture.two_point import Pair, two_point_command
 from tethernet_ros.config import Config, detumble_refusal
 from tethernet_ros.control.command import Command, checked, control_limits, saturate, saturate_parts
+from tethernet_ros.control.law import builtin_law
+from tethernet_ros.control.sense import Sense, omega, sense_of
+from tethernet_ros.control.towing import towing_command
 from tethernet_ros.errors import DivergenceError, RunStateError
 from tethernet_ros.interface import CONTROL_MODES
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.solver import Solver, steps_per_interval
-from tethernet_ros.physics.target import (
-    E_FIRST_CONTACT,
-    T_IX,
-    T_MASS,
-    body_omega,
-    rotation,
-    spin_rate_deg_s,
-    target_state,
-)
-from tethernet_ros.physics.tether import thrust_n
+from tethernet_ros.physics.target import E_FIRST_CONTACT, spin_rate_deg_s, target_state
 
 IDLE, DEPLOYING, CONTACT, CAPTURED, WING_STRIKE, MISSED, DIVERGED, ENDED = (
     'idle', 'deploying', 'contact', 'captured', 'wing strike', 'missed', 'diverged', 'ended')
@@ -124,7 +115,7 @@ class CaptureRun:
         self._limits = control_limits(cfg)
         self.detumble_refusal = detumble_refusal(cfg)  # why the controller will not start
         self.detumble_start_s: float | None = None
-        self._separation_ref_m = 0.0
+        self._law = builtin_law(cfg)  # the built-in detumble controller (control/law.py)
         self.momentum_shares_at_closing: dict[str, float] | None = None
         # per record instant, compact (an hour's tow: 360 000 instants, some 17 MB): the
         # target's rate (deg/s) for residual_rate_deg_s / detumbled_s; from the line's
@@ -252,25 +243,16 @@ class CaptureRun:
 
     def _builtin_command(self) -> tuple[Command, str]:
         """The built-in behaviour now, and its mode (interface.CONTROL_MODES): the detumble
-        controller from towing.delay_s after closing if detumble.enabled (and it can start),
-        else the towing schedule along -launch_axis and the configured winch setpoint."""
-        tow, thrust = self.cfg.towing, 0.0
+        controller's law from towing.delay_s after closing if detumble.enabled (and it can
+        start), else the towing schedule (control/towing.py)."""
         if (self.cfg.detumble.enabled and self.detumble_refusal is None
-                and self.closed_s is not None and self.time_s >= self.closed_s + tow.delay_s):
-            sense = self._sense()
+                and self.closed_s is not None
+                and self.time_s >= self.closed_s + self.cfg.towing.delay_s):
             if self.detumble_start_s is None:
                 self.detumble_start_s = self.time_s
-                self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
-                                                              - sense.target_position_m))
-            if self.solver.rig.tether2 is not None:
-                return two_point_command(self.cfg, sense, self._pair(),
-                                         self._separation_ref_m), 'detumble'
-            return detumble_command(self.cfg, sense, self._separation_ref_m), 'detumble'
-        if self.closed_s is not None:
-            thrust = thrust_n(self.time_s, self.closed_s + tow.delay_s, tow.ramp_s, tow.force_n)
-        setpoint = self.cfg.tether.tension_setpoint_n
-        return Command(-thrust * self.model.launch_axis, np.zeros(3), setpoint,
-                       setpoint if self.solver.rig.tether2 is not None else None), 'towing'
+            return self._law.command(self._sense()), 'detumble'
+        return towing_command(self.cfg, self.model.launch_axis, self.time_s, self.closed_s,
+                              two_tethers=self.solver.rig.tether2 is not None), 'towing'
 
     def _apply_control(self) -> None:
         """The command in force (external parts over the built-in ones), saturated, to the
@@ -304,31 +286,12 @@ class CaptureRun:
                 'max_force_n': self._limits['max_force_n']}
 
     def _sense(self) -> Sense:
-        """The state the detumble law reads (target, chaser, the tether's ends); read once
-        per step count (a record instant's control and samples share it)."""
-        s, rig = self.solver, self.solver.rig
-        if self._sensed is not None and self._sensed[0] == s.steps:
-            return self._sensed[1]
-        t, c = s.tstate, rig.chaser
-        spool, bridle = rig.tether_end_points(s.x)
-        if rig.tether2 is not None:  # the pair's midpoints
-            spool2, bridle2 = rig.tether2_end_points(s.x)
-            spool, bridle = 0.5 * (spool + spool2), 0.5 * (bridle + bridle2)
-        axis = rotation(np.ascontiguousarray(c[6:10])) @ rig.chaser_model.attach_body
-        sense = Sense(t[0:3].copy(), t[3:6].copy(), _omega(t, self.target.params),
-                      t[10:13].copy(), c[0:3].copy(), c[3:6].copy(),
-                      _omega(c, rig.chaser_params), spool,
-                      axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
-                      float(self.target.params[T_MASS]), float(rig.chaser_params[T_MASS]),
-                      float(rig.chaser_params[T_IX]))
-        self._sensed = (s.steps, sense)
-        return sense
-
-    def _pair(self) -> Pair:
-        """The two tethers' ends now (tether.attachments 2)."""
-        rig, x = self.solver.rig, self.solver.x
-        ends = (rig.tether_end_points(x), rig.tether2_end_points(x))
-        return Pair(np.array([e[0] for e in ends]), np.array([e[1] for e in ends]))
+        """The state the detumble law and the reach metrics read (control/sense.sense_of);
+        read once per step count (a record instant's control and samples share it)."""
+        s = self.solver
+        if self._sensed is None or self._sensed[0] != s.steps:
+            self._sensed = (s.steps, sense_of(s.rig, s.x, s.tstate, self.target.params))
+        return self._sensed[1]
 
     @property
     def control_limits(self) -> dict[str, float]:
@@ -526,15 +489,9 @@ class CaptureRun:
 
 
 
-def _omega(state: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """A rigid body's angular velocity (rad/s, launcher frame) from its state."""
-    return body_omega(np.ascontiguousarray(state[6:10]), np.ascontiguousarray(state[10:13]),
-                      params)
-
-
 def _body_state(state: np.ndarray, params: np.ndarray) -> dict[str, np.ndarray]:
     """A rigid body's state (STATE_SIZE,) as read-outs, launcher frame (copies)."""
     body = target_state(state)
     return {'position_m': body.position.copy(),
             'quaternion_xyzw': body.quaternion[[1, 2, 3, 0]].copy(),
-            'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': _omega(state, params)}
+            'velocity_mps': body.velocity.copy(), 'angular_velocity_rad_s': omega(state, params)}

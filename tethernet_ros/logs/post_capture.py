@@ -5,8 +5,8 @@ force (`~/control/state`): the controller's mode, the winch setpoint as asked an
 with the tension limit, the chaser force as asked and as applied (saturated) with its limit,
 whoever commanded them (the built-in law or a GNC node); from the line's closing on, the
 shares of the target's angular momentum along the pull's line and the centre-to-bridle axis
-and its rate about that axis (`~/metrics`: capture/detumble.py's out_of_reach); a GNC node's
-estimate of the target's rate, if the log has it (the example node's, log.extra_topics).
+and its rate about that axis (`~/metrics`: capture/detumble_outcome.py's out_of_reach); a GNC
+node's estimate of the target's rate, if the log has it (the example node's, log.extra_topics).
 
 Derived views of the logged state (not logged as such): the target's rate (|body rate| of
 `~/target/odom`) and its envelope (the largest rate over the last ENVELOPE_S, as the run's
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tethernet_ros.capture.detumble import ENVELOPE_S
+from tethernet_ros.capture.detumble_outcome import ENVELOPE_S
 from tethernet_ros.capture.outcome import rotations
 from tethernet_ros.logs.reader import LogData
 from tethernet_ros.physics.target import T_IX, T_IY, T_IZ, build_target

@@ -166,16 +166,6 @@ def wrench_step(chaser, wrench, dt):
         wrench[W_TORQUE_WORK] += dt * (w[0] * tx + w[1] * ty + w[2] * tz)
 
 
-def thrust_n(time_s: float, start_s: float, ramp_s: float, force_n: float) -> float:
-    """The towing thrust profile: nothing before `start_s`, then a linear ramp over `ramp_s` to
-    `force_n`, held."""
-    if time_s <= start_s:
-        return 0.0
-    if ramp_s <= 0.0:
-        return force_n
-    return force_n * min(1.0, (time_s - start_s) / ramp_s)
-
-
 def elastic_energy(d: float, paid: float, ea: float) -> float:
     """Strain energy (J) of the free tether: 0.5 EA (d - s)^2 / s when taut."""
     return 0.5 * ea * (d - paid) ** 2 / paid if d > paid else 0.0

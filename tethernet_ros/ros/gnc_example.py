@@ -17,8 +17,8 @@ truth, read for this only, never for control), its error on `~/estimate/error`; 
 node records both in its bag (log.extra_topics; in lockstep at the state's time, so two runs
 give the same bag). Without the sensor it flies on `~/target/odom` itself.
 
-The law is the built-in detumble controller's, capture/detumble.detumble_command, on a
-Sense built from the estimate: one law interface (Sense -> Command). Its separation hold
+The law is the built-in detumble controller's, control/law.DetumbleLaw, on a Sense built
+from the estimate: one law interface (control/law.Law: Sense -> Command). Its separation hold
 (the thrust along the line matched to the mean tension, plus a PD on the separation) keeps
 the centres at their distance when it starts (docs/gnc.md, "The example GNC node": why an
 earlier law let them close).
@@ -46,7 +46,6 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
-from tethernet_ros.capture.detumble import Sense, detumble_command
 from tethernet_ros.capture.estimator import (
     Estimate,
     TargetFilter,
@@ -56,6 +55,8 @@ from tethernet_ros.capture.estimator import (
 )
 from tethernet_ros.config import recorded_topics
 from tethernet_ros.control.command import Command, control_limits, saturate
+from tethernet_ros.control.law import DetumbleLaw
+from tethernet_ros.control.sense import Sense
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros.gnc_io import odometry_arrays, remote_config, stamp_ns
 
@@ -97,7 +98,7 @@ class GncExample(Node):
         self._sensed_ns: list[int] = []  # the first two stamps taken (the sensor's period)
         self._last_sensed_ns = -1  # the last stamp taken
         self._bridle_body: np.ndarray | None = None  # from the centre, body axes (at closing)
-        self._separation_ref_m: float | None = None
+        self.law = DetumbleLaw(cfg)  # the built-in controller's law (control/law.py)
         self._force_n = np.zeros(3)  # the last command's force as the node saturates it
         for key, kind, topic in self.TOPICS:
             self.create_subscription(kind, names.resolved(topic),
@@ -251,11 +252,7 @@ class GncExample(Node):
             p_t, q_t, v_t, w_t = truth
             sense = self._sense(p_t, q_t, quat_rotation(q_t) @ v_t, w_t, chaser)
         if sense is not None:
-            if self._separation_ref_m is None:
-                self._separation_ref_m = float(np.linalg.norm(sense.chaser_position_m
-                                                              - sense.target_position_m))
-            command, _ = saturate(detumble_command(self.cfg, sense, self._separation_ref_m),
-                                  self.limits)
+            command, _ = saturate(self.law.command(sense), self.limits)
             self._send(command, stamp)
         if self.lockstep:
             if now_ns * 1e-9 >= self.stop_s - 1e-9:

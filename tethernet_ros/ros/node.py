@@ -66,8 +66,8 @@ class CaptureNode(Stepping, Publishing, Node):
         steps_group = MutuallyExclusiveCallbackGroup()
         service_group = MutuallyExclusiveCallbackGroup()
         self._intake_group = intake_group = MutuallyExclusiveCallbackGroup()
-        self._recorded: dict[str, str] = {}  # log.extra_topics as listed now: topic -> type
-        self._recorded_subs: dict = {}  # (topic, type) -> subscription, kept once made
+        self._recorded: dict[str, str] = {}  # log.extra_topics: topic -> type, and their
+        self._recorded_subs: list = []  # subscriptions (made at a build that changes them)
         self._create_publishers()
         for kind, name, callback, group in (
                 (Trigger, names.LAUNCH, self._on_launch, service_group),

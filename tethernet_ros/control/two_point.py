@@ -26,24 +26,15 @@ half spacings (a bifilar suspension). Three parts:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.capture.detumble import Sense, detumble_command
 from tethernet_ros.config import Config
 from tethernet_ros.control.command import Command
+from tethernet_ros.control.detumble import detumble_command
+from tethernet_ros.control.sense import Pair, Sense
 
 OMEGA_REF_RAD_S = math.radians(1.0)  # rate about the line at which the twist is full (90 deg)
-
-
-@dataclass(frozen=True)
-class Pair:
-    """The two tethers' ends, launcher frame (m): spool_m (2, 3) on the chaser, bridle_m
-    (2, 3) on the net, row i tether i."""
-
-    spool_m: np.ndarray
-    bridle_m: np.ndarray
 
 
 def swings(s: Sense, pair: Pair) -> np.ndarray:
@@ -79,7 +70,8 @@ def twist_error_rad(s: Sense, pair: Pair, u: np.ndarray) -> float:
 
 
 def two_point_command(cfg: Config, s: Sense, pair: Pair, separation_ref_m: float) -> Command:
-    """The command of the law above (`s` on the pair's midpoints; not saturated)."""
+    """The command of the law above (`s` on the pair's midpoints, `pair` their ends: Sense.pair;
+    not saturated)."""
     d = cfg.detumble
     base = detumble_command(cfg, s, separation_ref_m)
     swing = np.clip(swings(s, pair) / d.swing_speed_mps, -1.0, 1.0)
