@@ -385,7 +385,7 @@ def _check_the_sensor(bag: dict) -> None:
     errors = np.array(errors)
     noise = np.repeat([s.position_noise_m, s.attitude_noise_rad, s.velocity_noise_mps,
                        s.rate_noise_rad_s], 3)
-    # the biases as the sensor draws them (sensing.RelativeSensor: seeded by run.seed and
+    # the biases as the sensor draws them (control/sensor.RelativeSensor: seeded by run.seed and
     # sensors.seed, the first 12 normals, per axis: position, attitude, velocity, rate)
     bias = np.random.default_rng([cfg.run.seed, s.seed]).normal(0.0, 1.0, 12) * np.repeat(
         [s.position_bias_m, s.attitude_bias_rad, s.velocity_bias_mps, s.rate_bias_rad_s], 3)

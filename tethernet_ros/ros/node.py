@@ -37,6 +37,7 @@ from tethernet_ros import interface as names
 from tethernet_ros.capture.run import DIVERGED, CaptureRun, RunStateError
 from tethernet_ros.config import Config
 from tethernet_ros.control.intake import Commands
+from tethernet_ros.control.sensor import RelativeSensor
 from tethernet_ros.errors import ConfigError, ModelError
 from tethernet_ros.logs.writer import RunLog
 from tethernet_ros.physics import kernels
@@ -44,7 +45,6 @@ from tethernet_ros.ros import bodies
 from tethernet_ros.ros.pacer import Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 from tethernet_ros.ros.publishing import RELIABLE, TRANSITIONS, WALL_PARTS, Publishing
-from tethernet_ros.ros.sensing import RelativeSensor
 from tethernet_ros.ros.stepping import RunLock, Stepping
 
 __all__ = ['TRANSITIONS', 'WALL_PARTS', 'CaptureNode', 'main']

@@ -32,7 +32,7 @@ from tethernet_ros.errors import ConfigError
 from tethernet_ros.logs.writer import RunLog, log_path
 from tethernet_ros.physics.model import N_BLOCKS
 from tethernet_ros.physics.sleep import WAKE_CAUSES
-from tethernet_ros.ros import bodies
+from tethernet_ros.ros import bodies, sensing
 from tethernet_ros.ros import messages as ros_messages
 
 WALL_PARTS = ('solver', 'messages', 'publishing', 'logging')  # diagnostics: wall_<part>_s
@@ -294,8 +294,9 @@ class Publishing:
     def _publish_sensor(self, t: float) -> None:
         """The measurement due now (if not taken yet), and those whose latency has passed."""
         self._sample_sensor()
-        for data in self.sensor.due(t):
-            self._emit_serialised(self.pub_sensor, data, ros_messages.ODOMETRY)
+        for sample in self.sensor.due(t):
+            self._emit_serialised(self.pub_sensor, sensing.measurement(sample, self.sensor),
+                                  ros_messages.ODOMETRY)
 
     def _sleep_values(self) -> dict:
         """The towing model in /diagnostics: net_model, net_asleep, net_asleep_share (of the
