@@ -119,6 +119,7 @@ def main(argv=None) -> int:
         args.set = [f'detumble.law={args.law}', *args.set]
     jobs = [(c, [*CASES[c], *args.set], s, args.duration) for c in cases for s in args.seeds]
     start = time.perf_counter()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     with get_context('spawn').Pool(min(2, args.processes)) as pool:
         rows = []
         for row in pool.imap(one, jobs):
@@ -127,13 +128,15 @@ def main(argv=None) -> int:
                   f"{row['residual_rate_deg_s']:.2f} deg/s, detumbled_s {row['detumbled_s']}, "
                   f"closest {row['closest_approach_m']:.1f} m, peak T "
                   f"{row['tether_peak_tension_n']:.1f} N", file=sys.stderr, flush=True)
-    doc = {'duration_s': args.duration, 'seeds': args.seeds, 'overrides': args.set,
-           'load_average_1_min_at_end': os.getloadavg()[0],
-           'wall_s': time.perf_counter() - start,  # for scale only: see the load beside it
-           'cases': {c: summary([r for r in rows if r['case'] == c]) for c in cases},
-           'runs': rows}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1) + '\n')
+            # written after every run, so an interrupted campaign keeps its finished runs
+            doc = {'duration_s': args.duration, 'seeds': args.seeds, 'overrides': args.set,
+                   'complete': len(rows) == len(jobs),
+                   'load_average_1_min_at_end': os.getloadavg()[0],
+                   'wall_s': time.perf_counter() - start,  # for scale only: see the load
+                   'cases': {c: summary([r for r in rows if r['case'] == c])
+                             for c in cases if any(r['case'] == c for r in rows)},
+                   'runs': rows}
+            args.out.write_text(json.dumps(doc, indent=1) + '\n')
     print(json.dumps(doc['cases'], indent=1))
     return 0
 
