@@ -12,6 +12,11 @@ processes (the machine is shared), run under `nice`.
         --out bench/results/detumble_lever.json                   # the lever law (issue 28)
     .venv/bin/python bench/detumble.py --cases base --seeds 0 1 --duration 60 --set k=v
     nice -n 5 .venv/bin/python bench/detumble.py --attachments 2 --seeds 0 1 2 3   # two tethers
+    .venv/bin/python bench/detumble.py --markdown bench/results/detumble_robustness.json \
+        bench/results/detumble_two_point_robustness.json   # the table from results, no runs
+
+--markdown prints one Markdown table from result files: a row per case and rig (the files'
+overrides, tether.attachments apart, name the rig), each seed counted once.
 """
 from __future__ import annotations
 
@@ -98,6 +103,82 @@ def summary(rows: list[dict]) -> dict:
                 med('momentum_along_bridle_axis_at_closing')}
 
 
+def _fmt(x, digits=2) -> str:
+    return '-' if x is None else f'{x:.{digits}f}'
+
+
+def _values(rows: list[dict], key: str) -> list[float]:
+    return [r[key] for r in rows if r.get(key) is not None]
+
+
+def _median(vals: list[float]):
+    return statistics.median(vals) if vals else None
+
+
+def _stats(rows: list[dict], case: str, overrides: list[str]) -> list[str]:
+    """One Markdown row's cells: a case on one rig, its seeds' runs."""
+    cfg = load_config(MISSION, [*CASES[case], *overrides])
+    done = cfg.detumble.done_rate_deg_s or 0.1 * cfg.target.spin_rate_deg_s
+    res = [r['residual_rate_deg_s'] for r in rows]
+    p90 = float(np.percentile(res, 90))
+    times, axial, line, axis = (_values(rows, k) for k in (
+        'detumbled_s', 'axial_rate_deg_s', 'momentum_along_line_at_closing',
+        'momentum_along_bridle_axis_at_closing'))
+    return [f"{sum(r['result'] == 'secured' for r in rows)}/{len(rows)}",
+            str(sum(bool(r['wing_strike']) for r in rows)),
+            f'{_fmt(statistics.median(res))} / {_fmt(p90)} / {_fmt(max(res))}',
+            f'{_fmt(done)}; {"yes" if p90 <= done else "no"}',
+            f'{sum(x <= 1.5 for x in res)}/{len(rows)}',
+            f'{len(times)}; {_fmt(_median(times), 1)}' if times else '0; -',
+            f'{_fmt(_median(axial))} / {_fmt(max(axial) if axial else None)}',
+            f'{_fmt(_median(line))} / {_fmt(_median(axis))}',
+            _fmt(min(r['closest_approach_m'] for r in rows), 1),
+            _fmt(max(r['tether_peak_tension_n'] for r in rows), 1)]
+
+
+def _rig(overrides: list[str]) -> str:
+    """A name for the files' overrides: the attachments, then those the mission does not hold."""
+    mission = load_config(MISSION)
+    cfg = load_config(MISSION, overrides)
+    others = [o for o in overrides if not o.startswith('tether.attachments=')
+              and load_config(MISSION, [o]) != mission]
+    return (('two attachments' if cfg.tether.attachments == 2 else 'one tether')
+            + ''.join(f', {o}' for o in others))
+
+
+def markdown(paths: list[Path]) -> str:
+    """The table of the result files' runs; a seed run twice must agree to the bit."""
+    groups: dict[tuple[str, str], dict[int, dict]] = {}
+    rigs: dict[str, list[str]] = {}
+    for path in paths:
+        doc = json.loads(path.read_text())
+        rig = _rig(doc['overrides'])
+        rigs[rig] = doc['overrides']
+        for r in doc['runs']:
+            seen = groups.setdefault((r['case'], rig), {})
+            old = seen.setdefault(r['seed'], r)
+            if old['residual_rate_deg_s'] != r['residual_rate_deg_s']:
+                raise SystemExit(f"{path}: {r['case']} seed {r['seed']} on {rig} differs "
+                                 f"from an earlier file's ({r['residual_rate_deg_s']} vs "
+                                 f"{old['residual_rate_deg_s']} deg/s)")
+    head = ['case', 'rig', 'seeds', 'secured', 'wing strikes',
+            'residual (deg/s): median / p90 / max', '10 % of initial (deg/s); p90 within',
+            'residual <= 1.5', 'detumbled (runs; median s)', 'axial rate (deg/s): median / max',
+            'H share at closing, line / bridle axis (medians)', 'closest (m)',
+            'peak tension (N)']
+    out = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for case in CASES:
+        for rig in rigs:
+            seen = groups.get((case, rig))
+            if seen:
+                seeds = sorted(seen)
+                span = (f'{seeds[0]}-{seeds[-1]}' if seeds == list(range(seeds[0], seeds[-1] + 1))
+                        else ' '.join(map(str, seeds)))
+                cells = _stats([seen[s] for s in seeds], case, rigs[rig])
+                out.append('| ' + ' | '.join([case, rig, span, *cells]) + ' |')
+    return '\n'.join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--table', action='store_true', help='every robustness case too')
@@ -111,7 +192,12 @@ def main(argv=None) -> int:
                     help='tether.attachments for every case (default: the mission\'s)')
     ap.add_argument('--processes', type=int, default=2)
     ap.add_argument('--out', type=Path, default=RESULTS)
+    ap.add_argument('--markdown', nargs='+', type=Path, default=None, metavar='JSON',
+                    help='print the table of these result files and exit (no runs)')
     args = ap.parse_args(argv)
+    if args.markdown:
+        print(markdown(args.markdown))
+        return 0
     cases = args.cases or (TABLE if args.table else ['base'])
     if args.attachments is not None:
         args.set.append(f'tether.attachments={args.attachments}')
