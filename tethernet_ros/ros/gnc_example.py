@@ -31,6 +31,7 @@ answer says the run has finished.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 
@@ -46,6 +47,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tethernet_ros import interface as names
+from tethernet_ros.capture.bridle import BridleFit, closing_guess, stretched_length_m
 from tethernet_ros.capture.command import Command, control_limits, saturate
 from tethernet_ros.capture.detumble import Sense, detumble_command
 from tethernet_ros.capture.estimator import (
@@ -96,7 +98,9 @@ class GncExample(Node):
         self._measurements: list[Odometry] = []  # received, not yet taken by the filter
         self._sensed_ns: list[int] = []  # the first two stamps taken (the sensor's period)
         self._last_sensed_ns = -1  # the last stamp taken
-        self._bridle_body: np.ndarray | None = None  # from the centre, body axes (at closing)
+        self._bridle_body: np.ndarray | None = None  # from the centre, body axes (fitted)
+        self._bridle_fit: BridleFit | None = None  # from the closing on
+        self._tether_ea_n = cfg.tether.modulus_pa * np.pi * cfg.tether.diameter_m ** 2 / 4
         self._separation_ref_m: float | None = None
         self._force_n = np.zeros(3)  # the last command's force as the node saturates it
         for key, kind, topic in self.TOPICS:
@@ -222,9 +226,14 @@ class GncExample(Node):
         p_c, q_c, v_c, w_c = chaser
         r_c, r_t = quat_rotation(q_c), quat_rotation(quaternion)
         spool = p_c + r_c @ self.spool_body
-        if self._bridle_body is None:  # at the closing the bridle faces the chaser
-            u = (spool - position) / float(np.linalg.norm(spool - position))
-            self._bridle_body = 0.5 * self.cfg.target.body_x_m * (r_t.T @ u)
+        d_body, t = r_t.T @ (spool - position), self.cfg.target
+        if self._bridle_fit is None:  # at the closing the bridle faces the chaser, then fitted
+            reach_m = 0.5 * math.hypot(t.body_x_m, t.body_y_m, t.body_z_m)
+            self._bridle_fit = BridleFit(closing_guess(d_body, 0.5 * t.body_x_m), reach_m=reach_m)
+        tether = self._latest['tether']
+        length = stretched_length_m(tether.position[0], tether.effort[0], self._tether_ea_n)
+        self._bridle_body = self._bridle_fit.add(stamp_ns(tether) * 1e-9, d_body, length,
+                                                 tether.effort[0])
         return Sense(position, velocity_mps, r_t @ omega_body, r_t @ (self.inertia * omega_body),
                      p_c, r_c @ v_c, r_c @ w_c, spool, r_c @ LAUNCH_AXIS,
                      position + r_t @ self._bridle_body, self.cfg.target.mass_kg,
