@@ -114,3 +114,14 @@ def test_the_sensors_biases_stay_in_the_estimate():
     assert att < bias_att + 0.5 * math.sqrt(3) * s.attitude_noise_rad
     assert rate < bias_rate + 0.5 * math.sqrt(3) * s.rate_noise_rad_s
     assert att > 0.5 * bias_att  # and not filtered away: it is there
+
+
+def test_the_mean_alone_is_carried_to_the_same_bits():
+    # the example GNC node predicts without the covariance (its law reads the mean only)
+    _, _, f = _run()
+    t = f.estimate.time_s + 0.2
+    kw = {'torque_nm': np.array([0.3, -0.2, 0.1]), 'accel_mps2': np.array([0.01, 0.0, -0.02])}
+    full, mean = f.predicted(t, **kw), f.predicted(t, covariance=False, **kw)
+    assert mean.covariance is None and full.covariance.shape == (12, 12)
+    for name in ('quaternion', 'omega_rad_s', 'position_m', 'velocity_mps'):
+        assert np.array_equal(getattr(full, name), getattr(mean, name)), name

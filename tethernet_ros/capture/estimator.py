@@ -80,7 +80,7 @@ class Estimate:
     omega_rad_s: np.ndarray
     position_m: np.ndarray
     velocity_mps: np.ndarray
-    covariance: np.ndarray  # (12, 12): dtheta, domega, dr, dv
+    covariance: np.ndarray | None  # (12, 12): dtheta, domega, dr, dv (None: not carried)
 
     @property
     def rotation(self) -> np.ndarray:
@@ -103,19 +103,22 @@ class TargetFilter:
         self.estimate: Estimate | None = None
 
     def _propagate(self, e: Estimate, time_s: float, torque_nm: np.ndarray,
-                   accel_mps2: np.ndarray) -> Estimate:
-        """`e` carried to `time_s` (torque in body axes, acceleration in launcher axes)."""
+                   accel_mps2: np.ndarray, covariance: bool = True) -> Estimate:
+        """`e` carried to `time_s` (torque in body axes, acceleration in launcher axes); the
+        covariance too unless `covariance` is false (the mean does not depend on it)."""
         q, w, r, v, p = e.quaternion, e.omega_rad_s, e.position_m, e.velocity_mps, e.covariance
         inertia, span = self.inertia, time_s - e.time_s
         n = max(1, int(np.ceil(span / self.SUBSTEP_S - 1e-9))) if span > 0 else 0
         for _ in range(n):
             dt = span / n
-            f = np.zeros((12, 12))  # the error state's Jacobian
-            f[0:3, 0:3], f[0:3, 3:6] = -_skew(w), np.eye(3)
-            f[3:6, 3:6] = (_skew(inertia * w) - _skew(w) @ np.diag(inertia)) / inertia[:, None]
-            f[6:9, 9:12] = np.eye(3)
-            phi = np.eye(12) + f * dt + 0.5 * (f @ f) * dt * dt
-            p = phi @ p @ phi.T + np.diag(self._qc * dt)
+            if covariance:
+                f = np.zeros((12, 12))  # the error state's Jacobian
+                f[0:3, 0:3], f[0:3, 3:6] = -_skew(w), np.eye(3)
+                f[3:6, 3:6] = ((_skew(inertia * w) - _skew(w) @ np.diag(inertia))
+                               / inertia[:, None])
+                f[6:9, 9:12] = np.eye(3)
+                phi = np.eye(12) + f * dt + 0.5 * (f @ f) * dt * dt
+                p = phi @ p @ phi.T + np.diag(self._qc * dt)
 
             def wdot(w_):
                 return (torque_nm - np.cross(w_, inertia * w_)) / inertia
@@ -129,7 +132,7 @@ class TargetFilter:
             r = r + v * dt + 0.5 * accel_mps2 * dt * dt
             v = v + accel_mps2 * dt
             w = w_next
-        return Estimate(time_s, q, w, r, v, 0.5 * (p + p.T))
+        return Estimate(time_s, q, w, r, v, 0.5 * (p + p.T) if covariance else None)
 
     def update(self, time_s: float, quaternion, omega_rad_s, position_m, velocity_mps, *,
                torque_nm=_ZERO, accel_mps2=_ZERO) -> Estimate:
@@ -154,14 +157,16 @@ class TargetFilter:
                                  e.velocity_mps + dx[9:12], 0.5 * (p + p.T))
         return self.estimate
 
-    def predicted(self, time_s: float, *, torque_nm=_ZERO,
-                  accel_mps2=_ZERO) -> Estimate | None:
+    def predicted(self, time_s: float, *, torque_nm=_ZERO, accel_mps2=_ZERO,
+                  covariance: bool = True) -> Estimate | None:
         """The estimate carried to `time_s` (past the last measurement's stamp: its latency);
-        None before the first measurement. The filter itself is not changed."""
+        None before the first measurement. The filter itself is not changed. With
+        `covariance` false only the mean is carried (the same bits, at about half the cost)
+        and the covariance is None."""
         if self.estimate is None:
             return None
         return self._propagate(self.estimate, time_s, np.asarray(torque_nm, float),
-                               np.asarray(accel_mps2, float))
+                               np.asarray(accel_mps2, float), covariance)
 
 
 def attitude_error_rad(q_estimate: np.ndarray, q_true: np.ndarray) -> np.ndarray:

@@ -196,7 +196,8 @@ class GncExample(Node):
             self._last_sensed_ns = stamp_ns(msg)
         self._measurements = []
         torque, accel = self._inputs(self.filter.estimate, chaser)
-        return self.filter.predicted(now_ns * 1e-9, torque_nm=torque, accel_mps2=accel)
+        return self.filter.predicted(now_ns * 1e-9, torque_nm=torque, accel_mps2=accel,
+                                     covariance=False)  # the law uses the mean alone
 
     def _publish_estimate(self, est: Estimate, stamp, chaser, truth) -> None:
         odom = Odometry()
