@@ -12,6 +12,9 @@ bench/results/gnc_example.json (or --out) and prints it.
 
     nice -n 10 .venv/bin/python bench/gnc_example.py                 # seeds 0-3, 180 s
     .venv/bin/python bench/gnc_example.py --seeds 0 --duration 20 --out /tmp/g.json
+    # the built-in runs of seeds already in a results file, the example's of a bag
+    nice -n 10 .venv/bin/python bench/gnc_example.py --seeds 1 --built-in-from OLD.json \
+        --reuse 1:BAG
 """
 from __future__ import annotations
 
@@ -105,12 +108,22 @@ def main(argv=None) -> int:
     ap.add_argument('--out', type=Path, default=RESULTS)
     ap.add_argument('--reuse', action='append', default=[], metavar='SEED:BAG',
                     help='the example\'s run of SEED from this bag (flown with these settings)')
+    ap.add_argument('--built-in-from', type=Path, metavar='JSON',
+                    help='the built-in runs of the seeds it has from this results file (the '
+                         'same mission, duration and built-in controller)')
     args = ap.parse_args(argv)
     reused = {int(k): Path(v) for k, v in (r.split(':', 1) for r in args.reuse)}
+    built_in_rows = {}
+    if args.built_in_from is not None:
+        old = json.loads(args.built_in_from.read_text())
+        if (old['duration_s'], old['overrides']) != (args.duration, list(COMMON)):
+            ap.error(f'--built-in-from {args.built_in_from}: flown over {old["duration_s"]} s '
+                     f'with {old["overrides"]}, not {args.duration} s with {list(COMMON)}')
+        built_in_rows = {r['seed']: r['built_in'] for r in old['runs']}
     rows = []
     for seed in args.seeds:
         gnc = example(seed, args.duration, reused.get(seed))
-        ref = built_in(seed, args.duration)
+        ref = built_in_rows.get(seed) or built_in(seed, args.duration)
         row = {'seed': seed, 'example': gnc, 'built_in': ref,
                'residual_ratio': gnc['residual_rate_deg_s'] / ref['residual_rate_deg_s'],
                'load_average_1_min': os.getloadavg()[0]}

@@ -7,6 +7,7 @@ import numpy as np
 from tethernet_ros.capture.estimator import (
     TargetFilter,
     attitude_error_rad,
+    cross3,
     quat_exp,
     quat_mul,
 )
@@ -125,3 +126,9 @@ def test_the_mean_alone_is_carried_to_the_same_bits():
     assert mean.covariance is None and full.covariance.shape == (12, 12)
     for name in ('quaternion', 'omega_rad_s', 'position_m', 'velocity_mps'):
         assert np.array_equal(getattr(full, name), getattr(mean, name)), name
+
+
+def test_cross3_is_np_cross_to_the_bit():
+    rng = np.random.default_rng(0)
+    for a, b in zip(rng.normal(0.0, 10.0, (2000, 3)), rng.normal(0.0, 1e-3, (2000, 3))):
+        assert np.array_equal(cross3(a, b), np.cross(a, b))

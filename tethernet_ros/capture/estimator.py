@@ -66,6 +66,15 @@ def quat_rotation(q: np.ndarray) -> np.ndarray:
 _ZERO = (0.0, 0.0, 0.0)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of two 3-vectors, to the same bits (its products and differences, in its
+    order), without its general case's cost (about 20x: the filter's prediction calls it 4x
+    per substep)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -121,7 +130,7 @@ class TargetFilter:
                 p = phi @ p @ phi.T + np.diag(self._qc * dt)
 
             def wdot(w_):
-                return (torque_nm - np.cross(w_, inertia * w_)) / inertia
+                return (torque_nm - cross3(w_, inertia * w_)) / inertia
             k1 = wdot(w)
             k2 = wdot(w + 0.5 * dt * k1)
             k3 = wdot(w + 0.5 * dt * k2)
