@@ -13,8 +13,8 @@ bench/results/gnc_example.json (or --out) and prints it.
     nice -n 10 .venv/bin/python bench/gnc_example.py                 # seeds 0-3, 180 s
     .venv/bin/python bench/gnc_example.py --seeds 0 --duration 20 --out /tmp/g.json
     # the built-in runs of seeds already in a results file, the example's of a bag
-    nice -n 10 .venv/bin/python bench/gnc_example.py --seeds 1 --built-in-from OLD.json \
-        --reuse 1:BAG
+    nice -n 10 .venv/bin/python bench/gnc_example.py --seeds 0 1 --built-in-from OLD.json \
+        --reuse 0:BAG0 --reuse 1:BAG1
 """
 from __future__ import annotations
 
@@ -108,18 +108,18 @@ def main(argv=None) -> int:
     ap.add_argument('--out', type=Path, default=RESULTS)
     ap.add_argument('--reuse', action='append', default=[], metavar='SEED:BAG',
                     help='the example\'s run of SEED from this bag (flown with these settings)')
-    ap.add_argument('--built-in-from', type=Path, metavar='JSON',
+    ap.add_argument('--built-in-from', type=Path, action='append', default=[], metavar='JSON',
                     help='the built-in runs of the seeds it has from this results file (the '
                          'same mission, duration and built-in controller)')
     args = ap.parse_args(argv)
     reused = {int(k): Path(v) for k, v in (r.split(':', 1) for r in args.reuse)}
     built_in_rows = {}
-    if args.built_in_from is not None:
-        old = json.loads(args.built_in_from.read_text())
+    for path in args.built_in_from:
+        old = json.loads(path.read_text())
         if (old['duration_s'], old['overrides']) != (args.duration, list(COMMON)):
-            ap.error(f'--built-in-from {args.built_in_from}: flown over {old["duration_s"]} s '
-                     f'with {old["overrides"]}, not {args.duration} s with {list(COMMON)}')
-        built_in_rows = {r['seed']: r['built_in'] for r in old['runs']}
+            ap.error(f'--built-in-from {path}: flown over {old["duration_s"]} s with '
+                     f'{old["overrides"]}, not {args.duration} s with {list(COMMON)}')
+        built_in_rows.update({r['seed']: r['built_in'] for r in old['runs']})
     rows = []
     for seed in args.seeds:
         gnc = example(seed, args.duration, reused.get(seed))
