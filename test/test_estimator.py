@@ -7,11 +7,11 @@ import numpy as np
 from tethernet_ros.capture.estimator import (
     TargetFilter,
     attitude_error_rad,
-    cross3,
     quat_exp,
     quat_mul,
 )
 from tethernet_ros.config import Config
+from tethernet_ros.control.sense import cross3
 
 SENSORS = Config().sensors
 INERTIA = np.array([1625.0, 1625.0, 1000.0])  # the default target: 1500 kg, 2 x 2 x 3 m box

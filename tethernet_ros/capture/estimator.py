@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tethernet_ros.control.sense import cross3
+
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of quaternions (w, x, y, z)."""
@@ -64,15 +66,6 @@ def quat_rotation(q: np.ndarray) -> np.ndarray:
 
 
 _ZERO = (0.0, 0.0, 0.0)
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.cross of two 3-vectors, to the same bits (its products and differences, in its
-    order), without its general case's cost (about 20x: the filter's prediction calls it 4x
-    per substep)."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

@@ -78,7 +78,9 @@ def norm3(v: np.ndarray) -> float:
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The cross product a x b of 3-vectors, np.cross's arithmetic, without its overhead."""
+    """np.cross of two 3-vectors, to the same bits (its products and differences, in its
+    order), without its general case's cost (about 20x: the law and the example's filter
+    call it at every record instant and substep)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 
