@@ -104,8 +104,9 @@ def _ends(x: np.ndarray, chaser_state: np.ndarray, attach_body: np.ndarray,
     return spool, np.add.reduce(x[bridle], axis=0) / len(bridle)  # = mean(axis=0), faster
 
 
-def _area(diameter_m: float) -> float:
-    return math.pi / 4 * diameter_m ** 2
+def axial_stiffness_n(modulus_pa: float, diameter_m: float) -> float:
+    """EA of a round line (N): the modulus times its cross-section."""
+    return modulus_pa * (math.pi / 4 * diameter_m ** 2)
 
 
 def _ring_nodes(model: NetModel, every: int, corners: set[int]) -> np.ndarray:
@@ -134,7 +135,7 @@ def build_closing_line(cfg: Config, model: NetModel) -> ClosingLine:
             winch += [True, False]
     path = np.array(path, dtype=np.int64)
     is_winch = np.array(winch, dtype=np.bool_)
-    ea = c.modulus_pa * _area(c.diameter_m)
+    ea = axial_stiffness_n(c.modulus_pa, c.diameter_m)
     length = _loop_length(model.x_ref[path])
     # the rest length starts at the flat, deployed loop: slack until the net is open and closing
     visits = np.bincount(path, minlength=model.n_nodes)
@@ -196,7 +197,7 @@ def build_tether(cfg: Config, model: NetModel, chaser: Chaser, centre: np.ndarra
     grid = np.arange(nu * nv)
     near = np.linalg.norm(model.x_ref[grid] - centre, axis=1) <= t.bridle_radius_m + 1e-9
     bridle = grid[near].astype(np.int64)
-    ea = t.modulus_pa * _area(t.diameter_m)
+    ea = axial_stiffness_n(t.modulus_pa, t.diameter_m)
     start = chaser.state0[0:3] + attach_body
     paid = max(float(np.linalg.norm(model.x0[bridle].mean(axis=0) - start)), 1e-3)
     shortest = min(paid, t.min_length_m)

@@ -59,6 +59,7 @@ from tethernet_ros.config import recorded_topics
 from tethernet_ros.control.command import Command, control_limits, saturate
 from tethernet_ros.control.law import DetumbleLaw
 from tethernet_ros.control.sense import Sense
+from tethernet_ros.physics.rigging import axial_stiffness_n
 from tethernet_ros.physics.target import build_target
 from tethernet_ros.ros.gnc_io import odometry_arrays, remote_config, stamp_ns
 
@@ -101,7 +102,7 @@ class GncExample(Node):
         self._last_sensed_ns = -1  # the last stamp taken
         self._bridle_body: np.ndarray | None = None  # from the centre, body axes (fitted)
         self._bridle_fit: BridleFit | None = None  # from the closing on
-        self._tether_ea_n = cfg.tether.modulus_pa * np.pi * cfg.tether.diameter_m ** 2 / 4
+        self._tether_ea_n = axial_stiffness_n(cfg.tether.modulus_pa, cfg.tether.diameter_m)
         self.law = DetumbleLaw(cfg)  # the built-in controller's law (control/law.py)
         self._force_n = np.zeros(3)  # the last command's force as the node saturates it
         for key, kind, topic in self.TOPICS:
