@@ -34,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / 'bench'))
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
 from tethernet_ros.config import load_config  # noqa: E402
+from tethernet_ros.physics import kernels  # noqa: E402
 
 MISSION = ROOT / 'config' / 'default.yaml'
 RESULTS = ROOT / 'bench' / 'results'
@@ -100,6 +101,7 @@ def fly(job: tuple[int, list[str], str, float, int]) -> dict:
 def truss_only_ns() -> float:
     """The truss-only ns per element-step of the paper's deployment (bench/solver.py's row)."""
     import solver as solver_bench
+    kernels.warm_up()  # compiled before the timing (a changed source drops the cached ones)
     solver_bench.REPEATS = 1
     return solver_bench.kernel_row(1)['ns_per_element_step']
 

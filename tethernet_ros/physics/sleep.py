@@ -131,13 +131,21 @@ def split(c: Composite, x: np.ndarray, v: np.ndarray, tstate: np.ndarray,
            tparams)
 
 
+@njit(cache=True, boundscheck=False, fastmath={'contract'})
+def _rotate(r, b, out):
+    """Write the 3x3 r @ b into out, no new array (summed and fused as BLAS gemv does)."""
+    for k in range(3):
+        out[k] = r[k, 0] * b[0] + r[k, 1] * b[1] + r[k, 2] * b[2]
+
+
 @njit(cache=True, boundscheck=False)
 def _split(state, params, nodes_body, target_body, target_axes, x, v, tstate, tparams):
     frame = rotation(state[6:10])
     omega = angular_velocity(inverse_inertia_world(frame, params), state[10:13])
     centre, velocity = state[0:3], state[3:6]
+    arm = np.empty(3)
     for i in range(x.shape[0]):
-        arm = frame @ nodes_body[i]
+        _rotate(frame, nodes_body[i], arm)
         for k in range(3):
             x[i, k] = centre[k] + arm[k]
         v[i, 0] = velocity[0] + omega[1] * arm[2] - omega[2] * arm[1]
