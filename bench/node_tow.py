@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -75,8 +76,9 @@ def fly(args) -> dict:
         if not answer.success:
             raise RuntimeError(f'launch refused: {answer.message}')
         with arrived:
-            arrived.wait_for(lambda: samples and samples[-1][1] >= args.from_s,
-                             timeout=args.from_s * 100)
+            if not arrived.wait_for(lambda: samples and samples[-1][1] >= args.from_s,
+                                    timeout=args.from_s * 100):
+                raise TimeoutError(f'the node never reached {args.from_s} s of simulated time')
             cpu0 = _cpu_s(proc.proc.pid)
             first = len(samples) - 1
         end_s = args.duration - 0.05
@@ -95,6 +97,7 @@ def fly(args) -> dict:
     lag = [(w - w0) - (s - s0) for w, s in tow]
     factors = windows(tow, WINDOW_S)
     result = _bag_result(Path(logs))
+    shutil.rmtree(logs)  # the bag (some 50 MB a run): only its result is kept
     return {'from_sim_s': s0, 'to_sim_s': s1, 'wall_s': w1 - w0,
             'real_time_factor': (s1 - s0) / (w1 - w0),
             'window_s': WINDOW_S, 'window_factors': factors,
