@@ -48,8 +48,8 @@ def _poll(what, timeout: float = DELIVERY_S):
 
 
 def test_parameter_changes_are_checked_at_once_and_applied_at_the_next_tick(node):
-    """The on-set callback runs in another callback group than the tick: it only checks and
-    queues; the configuration, the timer's period and the pacer change under the run's lock."""
+    """The on-set callback only checks and queues; the configuration, the timer's period and
+    the pacer change at the next tick (or service)."""
     before, period_ns = node.cfg, node._timer.timer_period_ns
     node.pacer.last_wall_s = 1.0  # as after a tick: the lockstep change restarts the pacer
     results = node.set_parameters([Parameter('node.step_rate_hz', value=50.0),
@@ -78,16 +78,19 @@ def test_lockstep_takes_delivered_commands_through_rclpy_take_message(node):
         pub.publish(Float64(data=12.5))
         taken = _poll(lambda: list(take_delivered(sub)))
         assert [deserialize_message(data, Float64).data for data in taken] == [12.5]
-        # ~/step (the run idle: refused) first takes what was delivered into the node's queue
+        # the node's next tick takes what the subscription holds (never spun here: the
+        # executor's callback never ran), and ~/step refuses while the run is idle
         pub.publish(Float64(data=7.0))
+        received = node.commands.counts['winch_received']
 
-        def stepped():
-            answer = node._on_step(Trigger.Request(), Trigger.Response())
-            return node._queued and answer
-        answer = _poll(stepped)
+        def ticked():
+            node._tick()
+            return node.commands.counts['winch_received'] > received
+        _poll(ticked)
+        assert node.commands.counts['winch_received'] == received + 1 and not node._queued
+        assert not list(take_delivered(sub))
+        answer = node._on_step(Trigger.Request(), Trigger.Response())
         assert not answer.success and 'launch' in answer.message
-        assert [(topic, deserialize_message(data, Float64).data)
-                for topic, data in node._queued] == [(WINCH_TENSION, 7.0)]
     finally:
         sender.destroy_node()
 

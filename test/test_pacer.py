@@ -24,6 +24,22 @@ def test_a_stalled_tick_never_jumps_more_than_the_cap():
     assert p.steps(5.0, 1.0, PERIOD, DT) == round(MAX_TICK_SIM_S / DT)
 
 
+def test_a_tick_cut_short_leaves_its_steps_to_the_next_never_more_than_the_cap():
+    """A tick steps for at most one timer period of wall time (ros/stepping.py): the steps it
+    did not take are owed to the next tick, and a solver slower than real time is owed at
+    most MAX_TICK_SIM_S, not an ever-growing debt."""
+    p = Pacer()
+    assert p.steps(0.0, 1.0, PERIOD, DT) == 10
+    p.took(0.0, 4, 1.02 * PERIOD, 0.004, 1.0, PERIOD, DT)  # cut short: 4 of its 10 steps
+    assert p.steps(0.01, 1.0, PERIOD, DT) == 16
+    owed = []
+    for k in range(1, 200):  # one step a tick: a tenth of real time
+        p.took(0.01 * k, 1, 1.02 * PERIOD, 0.004 + 0.001 * k, 1.0, PERIOD, DT)
+        owed.append(p.steps(0.01 * (k + 1), 1.0, PERIOD, DT))
+    assert max(owed) == round(MAX_TICK_SIM_S / DT) == owed[-1]
+    assert p.overruns == 200
+
+
 def test_restart_owes_one_period_not_the_pause():
     p = Pacer()
     p.steps(0.0, 1.0, PERIOD, DT)

@@ -1,7 +1,8 @@
 """With the example GNC node attached, publishing at its rate, killed (SIGKILL) and restarted,
 every service answers at once (issue 29's reproduction, 5 cycles): the
 services used to share a callback group with the command subscriptions, whose callbacks
-waited for the run's lock behind the tick and were served first (ros/node.py)."""
+waited for the run's lock behind the tick and were served first; on one thread now, a tick
+steps for at most one timer period (ros/stepping.py)."""
 import signal
 import tempfile
 import threading

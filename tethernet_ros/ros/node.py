@@ -8,14 +8,13 @@ see docs/interface.md's generated tables). The run's rules and states are Captur
 (capture/run.py), the pacing is Pacer's (ros/pacer.py), the user's commands are checked and
 held by control/intake.py (docs/gnc.md).
 
-Callback groups on a MultiThreadedExecutor: the tick; the services; the command subscriptions
-with `~/step` (a lockstep step first takes every command already delivered, in the order sent).
-The services had shared the commands' group: rclpy's executor serves a group's subscriptions
-before its services, and with a GNC node publishing, a command callback waiting for the run's
-lock behind a tick and the next one queued behind it kept `~/reset` from being called for
-5-11 s (measured, issue 29). Now a command callback only queues the command (a lock of its
-own); the run's lock is taken by the tick and the services, and a tick yields it to a waiting
-service at its next control period (ros/stepping.py).
+One thread (a SingleThreadedExecutor), every callback in the node's default group: the tick,
+the services and the command callbacks never overlap (ros/stepping.py: how long a service
+waits). rclpy 7.1's MultiThreadedExecutor, used before, re-queues a callback waiting for a
+worker on each pass of its loop (fixed upstream in rclpy PR 1547): its spinning thread held
+the GIL from the solver's, and a lockstep run of the example GNC node took 30 times as long.
+Commands are queued by their callbacks between ticks and taken from their subscriptions at each
+control period within one (`_take_commands`).
 """
 from __future__ import annotations
 
@@ -25,9 +24,8 @@ import time
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
@@ -45,7 +43,7 @@ from tethernet_ros.ros import bodies
 from tethernet_ros.ros.pacer import Pacer, RateSchedule
 from tethernet_ros.ros.params import current_config, declare_all
 from tethernet_ros.ros.publishing import RELIABLE, TRANSITIONS, WALL_PARTS, Publishing
-from tethernet_ros.ros.stepping import RunLock, Stepping
+from tethernet_ros.ros.stepping import Stepping, take_delivered
 
 __all__ = ['TRANSITIONS', 'WALL_PARTS', 'CaptureNode', 'main']
 
@@ -58,28 +56,22 @@ class CaptureNode(Stepping, Publishing, Node):
         kernels.warm_up()  # before any service exists: a first start may compile for a while
         declare_all(self, Config())
         self.cfg = current_config(self)  # raises ConfigError on a bad params file
-        self._lock = RunLock()
-        self._params_lock = threading.Lock()
+        self._params_lock = threading.Lock()  # node.set_parameters may come from any thread
         self._pending = None  # parameter changes checked, not yet applied: (cfg, rate, lockstep)
-        self._intake_lock = threading.Lock()
         self._queued: list[tuple[str, bytes]] = []  # commands received, not yet taken
-        steps_group = MutuallyExclusiveCallbackGroup()
-        service_group = MutuallyExclusiveCallbackGroup()
-        self._intake_group = intake_group = MutuallyExclusiveCallbackGroup()
         self._recorded: dict[str, str] = {}  # log.extra_topics as listed now: topic -> type
         self._recorded_subs: dict = {}  # (topic, type) -> subscription, kept once made
         self._create_publishers()
-        for kind, name, callback, group in (
-                (Trigger, names.LAUNCH, self._on_launch, service_group),
-                (Trigger, names.RESET, self._on_reset, service_group),
-                (SetBool, names.PAUSE, self._on_pause, service_group),
-                (Trigger, names.CLOSE, self._on_close, service_group),
-                (Trigger, names.WAKE_NET, self._on_wake_net, service_group),
-                (Trigger, names.STEP, self._on_step, intake_group)):
-            self.create_service(kind, name, callback, callback_group=group)
+        for kind, name, callback in (
+                (Trigger, names.LAUNCH, self._on_launch),
+                (Trigger, names.RESET, self._on_reset),
+                (SetBool, names.PAUSE, self._on_pause),
+                (Trigger, names.CLOSE, self._on_close),
+                (Trigger, names.WAKE_NET, self._on_wake_net),
+                (Trigger, names.STEP, self._on_step)):
+            self.create_service(kind, name, callback)
         self._command_subs = [
-            self.create_subscription(kind, name, callback, RELIABLE, raw=True,
-                                     callback_group=intake_group)
+            self.create_subscription(kind, name, callback, RELIABLE, raw=True)
             for kind, name, callback in ((WrenchStamped, names.CHASER_WRENCH, self._on_wrench),
                                          (Float64, names.WINCH_TENSION, self._on_winch),
                                          (Float64, names.WINCH2_TENSION, self._on_winch2))]
@@ -87,8 +79,7 @@ class CaptureNode(Stepping, Publishing, Node):
         self.log: RunLog | None = None
         self.live = self._start_live(self.cfg)
         self._build(self.cfg)
-        self._timer = self.create_timer(1.0 / self.cfg.node.step_rate_hz, self._tick,
-                                        callback_group=steps_group)
+        self._timer = self.create_timer(1.0 / self.cfg.node.step_rate_hz, self._tick)
         s = self.run.solver
         self.get_logger().info(
             f'ready: {s.model.n_elements} elements, dt {s.dt_s * 1e3:.4g} ms (stable '
@@ -123,46 +114,46 @@ class CaptureNode(Stepping, Publishing, Node):
 
     # -- services ---------------------------------------------------------------------------
     def _on_launch(self, request, response):
-        with self._locked():
-            try:
-                self.run.launch()
-            except RunStateError as exc:
-                response.success = False
-                response.message = f'{exc}; call {names.RESET} first'
-                return response
-            self._note_state()
-            self.pacer.restart()
-            self._open_log()
-            if self.cfg.node.lockstep:  # the state at t = 0, in the log and to the controller
-                self._publish_all(force=True)
-            response.success = True
-            response.message = f'launched at {self.run.cfg.launch.speed_mps:g} m/s'
+        self._apply_parameters()
+        try:
+            self.run.launch()
+        except RunStateError as exc:
+            response.success = False
+            response.message = f'{exc}; call {names.RESET} first'
+            return response
+        self._note_state()
+        self.pacer.restart()
+        self._open_log()
+        if self.cfg.node.lockstep:  # the state at t = 0, in the log and to the controller
+            self._publish_all(force=True)
+        response.success = True
+        response.message = f'launched at {self.run.cfg.launch.speed_mps:g} m/s'
         return response
 
     def _on_close(self, request, response):
-        with self._locked():
-            try:
-                self.run.close()
-            except RunStateError as exc:
-                response.success = False
-                response.message = f'close refused: {exc}'
-                return response
-            self._note_state()
-            response.success = True
-            response.message = f'closing from t = {self.run.time_s:.3f} s'
+        self._apply_parameters()
+        try:
+            self.run.close()
+        except RunStateError as exc:
+            response.success = False
+            response.message = f'close refused: {exc}'
+            return response
+        self._note_state()
+        response.success = True
+        response.message = f'closing from t = {self.run.time_s:.3f} s'
         return response
 
     def _on_wake_net(self, request, response):
-        with self._locked():
-            why = self._wake_refusal()
-            if why:
-                response.success = False
-                response.message = f'wake_net refused, nothing changed: {why}'
-                return response
-            self.run.wake_net()
-            self._publish_due(time.perf_counter(), turn_only=True)  # the woken net's markers
-            response.success = True
-            response.message = f'net woken at t = {self.run.time_s:.3f} s'
+        self._apply_parameters()
+        why = self._wake_refusal()
+        if why:
+            response.success = False
+            response.message = f'wake_net refused, nothing changed: {why}'
+            return response
+        self.run.wake_net()
+        self._publish_due(time.perf_counter(), turn_only=True)  # the woken net's markers
+        response.success = True
+        response.message = f'net woken at t = {self.run.time_s:.3f} s'
         return response
 
     def _wake_refusal(self) -> str:
@@ -182,30 +173,30 @@ class CaptureNode(Stepping, Publishing, Node):
         return ''
 
     def _on_reset(self, request, response):
-        with self._locked():
-            try:
-                self._build(current_config(self))
-            except (ConfigError, ModelError) as exc:
-                response.success = False
-                response.message = f'reset refused, nothing changed: {exc}'
-                return response
-            s = self.run.solver
-            response.success = True
-            response.message = (f'reset: {s.model.n_elements} elements, dt '
-                                f'{s.dt_s * 1e3:.4g} ms, state idle')
+        self._apply_parameters()
+        try:
+            self._build(current_config(self))
+        except (ConfigError, ModelError) as exc:
+            response.success = False
+            response.message = f'reset refused, nothing changed: {exc}'
+            return response
+        s = self.run.solver
+        response.success = True
+        response.message = (f'reset: {s.model.n_elements} elements, dt '
+                            f'{s.dt_s * 1e3:.4g} ms, state idle')
         return response
 
     def _on_pause(self, request, response):
-        with self._locked():
-            try:
-                self.run.pause(request.data)
-            except RunStateError as exc:
-                response.success = False
-                response.message = str(exc)
-                return response
-            self.pacer.restart()
-            response.success = True
-            response.message = 'paused' if self.run.paused else 'resumed'
+        self._apply_parameters()
+        try:
+            self.run.pause(request.data)
+        except RunStateError as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        self.pacer.restart()
+        response.success = True
+        response.message = 'paused' if self.run.paused else 'resumed'
         return response
 
     # -- commands -------------------------------------------------------------------------
@@ -223,16 +214,17 @@ class CaptureNode(Stepping, Publishing, Node):
         self._queue(names.WINCH2_TENSION, data)
 
     def _queue(self, topic: str, data: bytes) -> None:
-        """A command received: queued under a lock of its own (never the run's, which a tick
-        holds), taken at the next control period or tick, or by a lockstep `~/step`."""
-        with self._intake_lock:
-            self._queued.append((topic, data))
+        """A command received between ticks: queued, taken at the next control period."""
+        self._queued.append((topic, data))
 
     def _take_commands(self) -> None:
-        """Every command queued, checked, applied and logged in the order received, and every
-        message of log.extra_topics logged (with the run's lock held)."""
-        with self._intake_lock:
-            queued, self._queued = self._queued, []
+        """Every command delivered (queued by the callbacks, then those the subscriptions hold
+        now), checked, applied and logged in the order received, and every message of
+        log.extra_topics logged."""
+        for sub in [*self._command_subs, *self._recorded_subs.values()]:
+            for data in take_delivered(sub):
+                sub.callback(data)
+        queued, self._queued = self._queued, []
         for topic, data in queued:
             if topic in self._recorded:  # another node's topic, only into the log
                 self._log_command(topic, self._recorded[topic], data)
@@ -261,7 +253,7 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = CaptureNode()
-        executor = MultiThreadedExecutor(num_threads=3)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
             executor.spin()
@@ -275,10 +267,9 @@ def main(args: list[str] | None = None) -> int:
         return 2
     finally:
         if node is not None:
-            with node._lock:  # a tick in flight finishes first
-                node.close_log()
-                if node.live is not None:
-                    node.live.close()
+            node.close_log()
+            if node.live is not None:
+                node.live.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

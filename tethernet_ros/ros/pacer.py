@@ -13,9 +13,10 @@ class Pacer:
     """How many solver steps each tick takes, and the real-time factor achieved.
 
     At a factor > 0 a tick owes (wall time since the last tick) x factor of simulated time,
-    at most MAX_TICK_SIM_S, carried over in whole steps. At factor 0 the node steps for
-    FAST_TICK_S a tick (watching the clock) and only reports the steps here. Times in s;
-    `now` is a monotonic clock.
+    carried over in whole steps, at most MAX_TICK_SIM_S in all (a tick steps for at most
+    one timer period of wall time: what it leaves is owed to the next, never more). At
+    factor 0 the node steps for FAST_TICK_S a tick (watching the clock) and only reports the
+    steps here. Times in s; `now` is a monotonic clock.
     """
 
     def __init__(self):
@@ -32,7 +33,7 @@ class Pacer:
     def steps(self, now_s: float, factor: float, period_s: float, dt_s: float) -> int:
         """The steps this tick owes at real-time factor `factor` > 0."""
         elapsed = period_s if self.last_wall_s is None else now_s - self.last_wall_s
-        self.carry_s += min(elapsed * factor, MAX_TICK_SIM_S)
+        self.carry_s = min(self.carry_s + elapsed * factor, MAX_TICK_SIM_S)
         self.last_wall_s = now_s
         return int(self.carry_s / dt_s)
 

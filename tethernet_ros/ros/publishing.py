@@ -3,7 +3,7 @@
 A mixin of CaptureNode (ros/node.py): it reads the node's `run`, `cfg`, `pacer`, `commands`,
 `sensor`, `live`, `log` and its accounting (`_schedule`, `_wall`, `_transitions`, `_line_rate`,
 `_sent_asleep`), makes the subscriptions of log.extra_topics (other nodes' topics recorded
-in the run's log), and is called with the run's lock held. Topic names are in
+in the run's log), and runs on the node's one thread. Topic names are in
 tethernet_ros.interface (see docs/interface.md's generated tables); the messages are built in
 ros/messages.py, ros/bodies.py and ros/cdr.py. While the net is asleep on the target
 (towing.net_model rigid) the markers and the live scene slow to node.asleep_markers_rate_hz
@@ -105,7 +105,7 @@ class Publishing:
         for topic, kind in kinds.items():
             self._recorded_subs[topic, recorded[topic]] = self.create_subscription(
                 kind, topic, lambda data, key=(topic, recorded[topic]): self._queue_recorded(
-                    key, data), RECORDED, raw=True, callback_group=self._intake_group)
+                    key, data), RECORDED, raw=True)
         self._recorded = recorded
 
     def _queue_recorded(self, key: tuple[str, str], data: bytes) -> None:

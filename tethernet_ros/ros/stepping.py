@@ -4,18 +4,18 @@ A mixin of CaptureNode (ros/node.py), beside ros/publishing.py. The timer's tick
 at node.real_time_factor (paced by ros/pacer.py; 0: as fast as it can for FAST_TICK_S a tick);
 in lockstep only `~/step` moves it, node.step_periods control periods at a time. Each way goes
 through `_step_loop`: control period by control period (a chunk ends at the next record
-instant), the commands received taken and updated before each, the state noted after it.
+instant), the commands delivered taken and updated before each, the state noted after it.
 
-The run's lock (RunLock) is held by the tick and by every service; a service asking for it
-makes a tick in flight stop at its next control period (the steps it owed are carried over by
-the pacer), so a service waits for one control period's stepping, never a whole tick.
-Parameter changes are checked by the on-set callback (another callback group) and queued;
-they take effect under the lock, between ticks and before a service acts.
+The node runs on one thread (a SingleThreadedExecutor): the tick, the services and the
+callbacks never overlap, so none of them locks the run. A tick steps for at most one timer
+period of wall time (FAST_TICK_S at factor 0; the steps it owes beyond are carried over by the
+pacer), so a service waits for at most that plus one control period's stepping. Commands are
+taken from their subscriptions at every control period, also within a tick. Parameter changes
+are checked by the on-set callback and queued; they take effect between ticks and before a
+service acts.
 """
 from __future__ import annotations
 
-import contextlib
-import threading
 import time
 
 import rclpy
@@ -25,36 +25,6 @@ from tethernet_ros import interface as names
 from tethernet_ros.capture.run import DIVERGED
 from tethernet_ros.errors import ConfigError
 from tethernet_ros.ros.pacer import FAST_TICK_S
-
-
-class RunLock:
-    """The run's lock; `urgent()` (services) counts the waiters a tick in flight yields to."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._count = threading.Lock()
-        self.waiting = 0
-
-    def __enter__(self):
-        self._lock.acquire()
-
-    def __exit__(self, *exc):
-        self._lock.release()
-
-    @contextlib.contextmanager
-    def urgent(self):
-        """Held as by `with`, but counted in `waiting` until acquired."""
-        with self._count:
-            self.waiting += 1
-        try:
-            self._lock.acquire()
-        finally:
-            with self._count:
-                self.waiting -= 1
-        try:
-            yield
-        finally:
-            self._lock.release()
 
 
 def take_delivered(sub):
@@ -72,51 +42,49 @@ class Stepping:
     """The tick, `~/step`, the stepping loop, the commands' update, parameters between ticks."""
 
     def _tick(self) -> None:
-        if not rclpy.ok(context=self.context) or self._lock.waiting:
-            return  # shutting down, or a service waits for the run: it goes first
-        with self._lock:
-            self._apply_parameters()
-            self._take_commands()
-            now = time.perf_counter()
-            if self.cfg.node.lockstep:  # only ~/step moves the run, and publishes its topics
-                if self._due('diagnostics', self.cfg.node.diagnostics_rate_hz, now, False):
-                    self._emit(self.pub_diag, self._diagnostics(self.run.time_s))
-                return
-            if self.run.running:
-                self._advance(now)
-            self._publish_due(now)
+        if not rclpy.ok(context=self.context):
+            return  # shutting down
+        self._apply_parameters()
+        self._take_commands()
+        now = time.perf_counter()
+        if self.cfg.node.lockstep:  # only ~/step moves the run, and publishes its topics
+            if self._due('diagnostics', self.cfg.node.diagnostics_rate_hz, now, False):
+                self._emit(self.pub_diag, self._diagnostics(self.run.time_s))
+            return
+        if self.run.running:
+            self._advance(now)
+        self._publish_due(now)
 
     def _advance(self, now: float) -> None:
-        """A tick's stepping: the steps the pacer owes, or FAST_TICK_S of them at factor 0."""
+        """A tick's stepping: the steps the pacer owes, for at most one timer period of wall
+        time, or FAST_TICK_S of them at factor 0."""
         run, node_cfg = self.run, self.cfg.node
         factor, period = node_cfg.real_time_factor, 1.0 / node_cfg.step_rate_hz
         if factor > 0:
             n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
             if n_steps == 0:
                 return
-            taken, stepping = self._step_loop(steps=n_steps, publish=False, yielding=True)
+            taken, stepping = self._step_loop(steps=n_steps, deadline=now + period,
+                                              publish=False)
         else:  # as fast as it can: messages due between record intervals, /clock once a tick
-            taken, stepping = self._step_loop(deadline=now + FAST_TICK_S, clock=False,
-                                              yielding=True)
+            taken, stepping = self._step_loop(deadline=now + FAST_TICK_S, clock=False)
         if run.state != DIVERGED:
             self.pacer.took(now, taken, stepping, run.time_s, factor, period, run.solver.dt_s)
         self._end_if_over()
 
     def _step_loop(self, *, steps: int | None = None, periods: int | None = None,
-                   deadline: float | None = None, publish: bool = True, clock: bool = True,
-                   yielding: bool = False) -> tuple[int, float]:
+                   deadline: float | None = None, publish: bool = True,
+                   clock: bool = True) -> tuple[int, float]:
         """Step control period by control period until `steps` steps or `periods` periods
-        are taken, the wall clock passes `deadline`, the run stops, or (if `yielding`) a
-        service waits for the lock. After each period the state is noted and, if `publish`,
-        the messages due go out (/clock with them if `clock`); without `publish`, only the
-        markers of an instant the net falls asleep or wakes at. Returns the steps taken and
-        the wall time (s) spent stepping."""
+        are taken, the wall clock passes `deadline` or the run stops. After each period the
+        state is noted and, if `publish`, the messages due go out (/clock with them if
+        `clock`); without `publish`, only the markers of an instant the net falls asleep or
+        wakes at. Returns the steps taken and the wall time (s) spent stepping."""
         run, s = self.run, self.run.solver
         taken, done, stepping = 0, 0, 0.0
         while run.running:
             if ((steps is not None and taken >= steps) or (periods is not None and done >= periods)
-                    or (deadline is not None and time.perf_counter() >= deadline)
-                    or (yielding and self._lock.waiting)):
+                    or (deadline is not None and time.perf_counter() >= deadline)):
                 break
             chunk = run.stride - s.steps % run.stride
             if steps is not None:
@@ -155,42 +123,29 @@ class Stepping:
 
     # -- lockstep -------------------------------------------------------------------------
     def _on_step(self, request, response):
-        """Lockstep: advance node.step_periods control periods, publish, then answer. In the
-        command subscriptions' group: every command (and log.extra_topics message) delivered
-        before it is taken first, in the order sent (their callbacks queue them; the loop
-        takes the queue): a GNC node's answer to a state is logged at that state's time."""
-        if self.cfg.node.lockstep:
-            for sub in [*self._command_subs, *self._recorded_subs.values()]:
-                for data in take_delivered(sub):
-                    sub.callback(data)
-        with self._locked():
-            run, periods = self.run, self.cfg.node.step_periods
-            why = ('node.lockstep is false: the node steps on its own' if not self.cfg.node.lockstep
-                   else '' if run.running
-                   else f'nothing to step in state "{run.state}"' + (
-                       ' (paused)' if run.paused else ' (run finished)' if run.finished
-                       else f'; call {names.LAUNCH} first' if run.state == 'idle' else ''))
-            if why:
-                response.success, response.message = False, f'step refused: {why}'
-                return response
-            taken, _ = self._step_loop(periods=periods)
-            self._end_if_over()
-            response.success = run.state != DIVERGED
-            response.message = (f'{run.error}' if not response.success else
-                                f't = {run.time_s:.6f} s after {taken} steps'
-                                + (f', run finished ({run.state})' if run.finished else ''))
+        """Lockstep: advance node.step_periods control periods, publish, then answer. Every
+        command (and log.extra_topics message) delivered before it is taken first, in the
+        order sent (`_take_commands` at each period): a GNC node's answer to a state is logged
+        at that state's time."""
+        self._apply_parameters()
+        run, periods = self.run, self.cfg.node.step_periods
+        why = ('node.lockstep is false: the node steps on its own' if not self.cfg.node.lockstep
+               else '' if run.running
+               else f'nothing to step in state "{run.state}"' + (
+                   ' (paused)' if run.paused else ' (run finished)' if run.finished
+                   else f'; call {names.LAUNCH} first' if run.state == 'idle' else ''))
+        if why:
+            response.success, response.message = False, f'step refused: {why}'
+            return response
+        taken, _ = self._step_loop(periods=periods)
+        self._end_if_over()
+        response.success = run.state != DIVERGED
+        response.message = (f'{run.error}' if not response.success else
+                            f't = {run.time_s:.6f} s after {taken} steps'
+                            + (f', run finished ({run.state})' if run.finished else ''))
         return response
 
     # -- parameters -----------------------------------------------------------------------
-    def _locked(self):
-        """For a service: the run's lock (a tick in flight yields), parameters applied."""
-        @contextlib.contextmanager
-        def held():
-            with self._lock.urgent():
-                self._apply_parameters()
-                yield
-        return held()
-
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Check a change against the configuration it will make, and queue it."""
         with self._params_lock:
