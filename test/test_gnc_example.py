@@ -149,8 +149,8 @@ def test_the_example_gnc_node_flies_on_its_estimate_holding_the_separation():
           f'{residual["gnc"]:.2f} deg/s, built-in {residual["built_in"]:.2f} deg/s; closest '
           f'centres {closest:.1f} m; estimation error RMS from 10 s: attitude {att_rms:.4f} rad, '
           f'rate {rate_rms:.5f} rad/s ({len(e)} samples)')
-    # measured: 1.99 against 8.49 deg/s (the built-in starts 2 s after closing, and at
-    # 0.01 / s^2 its hold is slow), closest 40.4 m, 0.0078 rad and 0.0037 rad/s
+    # measured: 2.80 against 8.49 deg/s (the built-in starts 2 s after closing, and at
+    # 0.01 / s^2 its hold is slow), closest 40.3 m, 0.0079 rad and 0.0019 rad/s
     assert rates['gnc'][-1, 0] == pytest.approx(SPAN_S, abs=0.02)
     assert rates['none'][-1, 0] == rates['gnc'][-1, 0]
     assert closest > SAFE_M
