@@ -12,7 +12,8 @@ One thread (a SingleThreadedExecutor), every callback in the node's default grou
 the services and the command callbacks never overlap (ros/stepping.py: how long a service
 waits). rclpy 7.1's MultiThreadedExecutor, used before, re-queues a callback waiting for a
 worker on each pass of its loop (fixed upstream in rclpy PR 1547): its spinning thread held
-the GIL from the solver's, and a lockstep run of the example GNC node took 30 times as long.
+the GIL from the solver's, and a 40 s lockstep run of the example GNC node took 19 min (35 s
+now).
 Commands are queued by their callbacks between ticks and taken from their subscriptions at each
 control period within one (`_take_commands`).
 """
