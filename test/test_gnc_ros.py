@@ -6,6 +6,7 @@ import base64
 import json
 import math
 import re
+import signal
 import struct
 import tempfile
 import threading
@@ -68,11 +69,16 @@ class Node:
         self.process = NodeProcess(MISSION, f'log.directory:={self.logs}', *overrides,
                                    domain_id=self.domain)
         self.client = Client(self.domain)
-        self.client.call(Trigger, resolved(RESET), timeout=60.0)  # waits for the node
-        self.wrench = self.client.node.create_publisher(WrenchStamped, resolved(CHASER_WRENCH),
-                                                        10)
-        self.winch = self.client.node.create_publisher(Float64, resolved(WINCH_TENSION), 10)
-        self._wait_matched()
+        try:
+            self.client.call(Trigger, resolved(RESET), timeout=60.0)  # waits for the node
+            self.wrench = self.client.node.create_publisher(
+                WrenchStamped, resolved(CHASER_WRENCH), 10)
+            self.winch = self.client.node.create_publisher(Float64, resolved(WINCH_TENSION), 10)
+            self._wait_matched()
+        except BaseException:  # a node that never came up is not left running
+            self.client.close()
+            self.process.stop(signal.SIGKILL)
+            raise
 
     def _wait_matched(self, timeout=15.0):
         deadline = time.monotonic() + timeout

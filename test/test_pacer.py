@@ -1,7 +1,7 @@
 """The node's real-time pacing, fed with made-up wall-clock readings (no DDS, no clock)."""
 import pytest
 
-from tethernet_ros.ros.pacer import FAST_TICK_S, MAX_TICK_SIM_S, Pacer, RateSchedule
+from tethernet_ros.ros.pacer import MAX_TICK_SIM_S, TICK_WALL_S, Pacer, RateSchedule
 
 DT, PERIOD = 1e-3, 0.01
 
@@ -25,8 +25,8 @@ def test_a_stalled_tick_never_jumps_more_than_the_cap():
 
 
 def test_a_tick_cut_short_leaves_its_steps_to_the_next_never_more_than_the_cap():
-    """A tick steps for at most one timer period of wall time (ros/stepping.py): the steps it
-    did not take are owed to the next tick, and a solver slower than real time is owed at
+    """A tick steps for at most TICK_WALL_S of wall time (ros/stepping.py): the steps it did
+    not take are owed to the next tick, and a solver slower than real time is owed at
     most MAX_TICK_SIM_S, not an ever-growing debt."""
     p = Pacer()
     assert p.steps(0.0, 1.0, PERIOD, DT) == 10
@@ -49,10 +49,10 @@ def test_restart_owes_one_period_not_the_pause():
 
 
 def test_as_fast_as_possible_is_recorded_but_never_an_overrun():
-    """At factor 0 the node steps for FAST_TICK_S a tick; the pacer keeps the step time and
+    """At factor 0 the node steps for TICK_WALL_S a tick; the pacer keeps the step time and
     the achieved factor, and counts no overrun however long a tick took."""
     p = Pacer()
-    p.took(0.0, 800, FAST_TICK_S, 0.8, 0.0, PERIOD, DT)
+    p.took(0.0, 800, TICK_WALL_S, 0.8, 0.0, PERIOD, DT)
     p.took(0.01, 1600, 0.5, 2.4, 0.0, PERIOD, DT)  # far over the tick
     assert p.overruns == 0
     assert p.step_wall_s == 0.5 / 1600

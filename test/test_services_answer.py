@@ -2,7 +2,7 @@
 every service answers at once (issue 29's reproduction, 5 cycles): the
 services used to share a callback group with the command subscriptions, whose callbacks
 waited for the run's lock behind the tick and were served first; on one thread now, a tick
-steps for at most one timer period (ros/stepping.py)."""
+steps for at most 45 ms (ros/stepping.py)."""
 import signal
 import tempfile
 import threading

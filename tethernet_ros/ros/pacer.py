@@ -5,8 +5,10 @@ from collections import deque
 
 MAX_TICK_SIM_S = 0.1  # a stalled tick never makes the simulation jump more than this
 WINDOW_S = 2.0        # span of the achieved real-time factor
-FAST_TICK_S = 0.045   # at factor 0 a tick steps this long, publishing what falls due between
-#                       record intervals: the executor's overhead per tick stays small
+TICK_WALL_S = 0.045   # a tick steps at most this long of wall time (at factor 0: this long),
+#                       publishing what falls due between record intervals: a service waits
+#                       at most this plus one control period, the executor's overhead per
+#                       tick stays small
 
 
 class Pacer:
@@ -14,9 +16,9 @@ class Pacer:
 
     At a factor > 0 a tick owes (wall time since the last tick) x factor of simulated time,
     carried over in whole steps, at most MAX_TICK_SIM_S in all (a tick steps for at most
-    one timer period of wall time: what it leaves is owed to the next, never more). At
-    factor 0 the node steps for FAST_TICK_S a tick (watching the clock) and only reports the
-    steps here. Times in s; `now` is a monotonic clock.
+    TICK_WALL_S: what it leaves is owed to the next, never more). At factor 0 the node steps
+    for TICK_WALL_S a tick (watching the clock) and only reports the steps here. Times in s;
+    `now` is a monotonic clock.
     """
 
     def __init__(self):

@@ -1,18 +1,17 @@
 """capture_node's stepping: one loop for lockstep, paced and as-fast-as-possible runs.
 
 A mixin of CaptureNode (ros/node.py), beside ros/publishing.py. The timer's tick steps the run
-at node.real_time_factor (paced by ros/pacer.py; 0: as fast as it can for FAST_TICK_S a tick);
+at node.real_time_factor (paced by ros/pacer.py; 0: as fast as it can for TICK_WALL_S a tick);
 in lockstep only `~/step` moves it, node.step_periods control periods at a time. Each way goes
 through `_step_loop`: control period by control period (a chunk ends at the next record
 instant), the commands delivered taken and updated before each, the state noted after it.
 
 The node runs on one thread (a SingleThreadedExecutor): the tick, the services and the
-callbacks never overlap, so none of them locks the run. A tick steps for at most one timer
-period of wall time (FAST_TICK_S at factor 0; the steps it owes beyond are carried over by the
-pacer), so a service waits for at most that plus one control period's stepping. Commands are
-taken from their subscriptions at every control period, also within a tick. Parameter changes
-are checked by the on-set callback and queued; they take effect between ticks and before a
-service acts.
+callbacks never overlap, so none of them locks the run. A tick steps for at most TICK_WALL_S
+(45 ms) of wall time (the steps it owes beyond are carried over by the pacer), so a service
+waits for at most that plus one control period's stepping. Commands are taken from their
+subscriptions at every control period, also within a tick. Parameter changes are checked by
+the on-set callback and queued; they take effect between ticks and before a service acts.
 """
 from __future__ import annotations
 
@@ -24,7 +23,7 @@ from rcl_interfaces.msg import SetParametersResult
 from tethernet_ros import interface as names
 from tethernet_ros.capture.run import DIVERGED
 from tethernet_ros.errors import ConfigError
-from tethernet_ros.ros.pacer import FAST_TICK_S
+from tethernet_ros.ros.pacer import TICK_WALL_S
 
 
 def take_delivered(sub):
@@ -56,18 +55,18 @@ class Stepping:
         self._publish_due(now)
 
     def _advance(self, now: float) -> None:
-        """A tick's stepping: the steps the pacer owes, for at most one timer period of wall
-        time, or FAST_TICK_S of them at factor 0."""
+        """A tick's stepping: the steps the pacer owes, for at most TICK_WALL_S of wall time,
+        or TICK_WALL_S of them at factor 0."""
         run, node_cfg = self.run, self.cfg.node
         factor, period = node_cfg.real_time_factor, 1.0 / node_cfg.step_rate_hz
         if factor > 0:
             n_steps = self.pacer.steps(now, factor, period, run.solver.dt_s)
             if n_steps == 0:
                 return
-            taken, stepping = self._step_loop(steps=n_steps, deadline=now + period,
+            taken, stepping = self._step_loop(steps=n_steps, deadline=now + TICK_WALL_S,
                                               publish=False)
         else:  # as fast as it can: messages due between record intervals, /clock once a tick
-            taken, stepping = self._step_loop(deadline=now + FAST_TICK_S, clock=False)
+            taken, stepping = self._step_loop(deadline=now + TICK_WALL_S, clock=False)
         if run.state != DIVERGED:
             self.pacer.took(now, taken, stepping, run.time_s, factor, period, run.solver.dt_s)
         self._end_if_over()
