@@ -11,7 +11,8 @@ first marker (warm numba cache). Rows with
 `live_view: true` run the same with the Foxglove live view on and a WebSocket client
 subscribed to every channel (so the node encodes every scene): their CPU time against the
 row without it is the live view's cost, as a fraction of the step budget (one CPU second per
-wall second).
+wall second). The truss-only ns per element-step of the paper's deployment (bench/towing.py's)
+is measured before and after, beside the rows.
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from towing import truss_only_ns  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from ros_harness import NODE, Client, NodeProcess, fresh_domain_id  # noqa: E402
@@ -150,6 +152,7 @@ def run(subdivisions: int, rtf: float, live: bool = False) -> dict:
 
 
 def main() -> None:
+    truss_ns = [truss_only_ns()]
     rows = []
     for sub in (1, 2, 4):
         rows.append(run(sub, 1.0))
@@ -163,8 +166,10 @@ def main() -> None:
             for sub, plain, live in ((r['subdivisions'], r, q) for r, q in zip(rows, rows[1:])
                                      if not r['live_view'] and q['live_view']
                                      and r['real_time_factor_target'] == 1.0)}
+    truss_ns.append(truss_only_ns())
     print(json.dumps({'benchmark': 'node', 'window_s': WINDOW_S, 'case': MISSION.name,
-                      'markers_hz': 30, 'blocks_hz': 100, 'rows': rows,
+                      'markers_hz': 30, 'blocks_hz': 100,
+                      'truss_only_ns_per_element_step_before_after': truss_ns, 'rows': rows,
                       'live_view_cpu_fraction_of_step_budget': cost}, indent=2))
 
 
