@@ -1,23 +1,25 @@
 """What the one-tether detumble leaves: the body's swing about the pull's line, window by window.
 
-Run: python bench/libration.py [--seeds 0 1 ...] [--set key=value ...] [--out FILE] (writes
-bench/results/libration.json). For each seed the default mission (config/default.yaml, 180 s)
-is flown and, at every record instant from --start-s on, the centre-to-bridle axis a is
-compared with the pull's line u (bridle to spool): the swing angle theta = angle(a, u), 0 when
-the centre hangs straight behind the bridle. The axis moves at a' = omega x a; across u that
-motion splits into a radial part (along the direction in which theta grows: the pendulum's
-swing, whose 1 - cos theta the winch's tension swing can take out) and an azimuthal part
-(around u: a cone about the line; the pull's torque T r x u has no component along u, so no
-tension changes it). Per window of --window-s: theta's mean, smallest and largest (deg), the
-RMS radial and azimuthal speeds of a (deg/s), the target's mean rate (deg/s), the tension's
-and the setpoint's mean and spread (N) and the tether's mean power on the rotation
-T u . (omega x r) (mW; negative: taken out).
+Run: python bench/libration.py [--seeds 0 1 ...] [--set key=value ...] [--processes N] [--out
+FILE] (writes bench/results/libration.json). For each seed the default mission
+(config/default.yaml, 180 s) is flown and, at every record instant from --start-s on, the
+centre-to-bridle axis a is compared with the pull's line u (bridle to spool): the swing angle
+theta = angle(a, u), 0 when the centre hangs straight behind the bridle. The axis moves at a' =
+omega x a; across u that motion splits into a radial part (along the direction in which theta
+grows: the pendulum's swing, whose 1 - cos theta the winch's tension swing can take out) and an
+azimuthal part (around u: a cone about the line; the pull's torque T r x u has no component
+along u, so no tension changes it). Per window of --window-s: theta's mean, smallest and largest
+(deg), the RMS radial and azimuthal speeds of a (deg/s), the target's mean rate (deg/s), the
+tension's and the setpoint's mean and spread (N) and the tether's mean power on the rotation T u
+. (omega x r) (mW; negative: taken out).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -105,13 +107,17 @@ def main() -> None:
     ap.add_argument('--set', action='append', default=[], help='an override key=value')
     ap.add_argument('--start-s', type=float, default=20.0)
     ap.add_argument('--window-s', type=float, default=10.0)
+    ap.add_argument('--processes', type=int, default=2, help='seeds flown at once')
     ap.add_argument('--out', type=Path, default=RESULTS)
     args = ap.parse_args()
     runs = []
-    for seed in args.seeds:
-        runs.append(fly(seed, args.set, args.start_s, args.window_s))
-        print(f'seed {seed}: {runs[-1]["result"]}, residual {runs[-1]["residual_rate_deg_s"]:.2f} '
-              'deg/s', file=sys.stderr, flush=True)
+    with ProcessPoolExecutor(max_workers=args.processes) as pool:
+        flown = pool.map(partial(fly, overrides=args.set, start_s=args.start_s,
+                                 window_s=args.window_s), args.seeds)
+        for run in flown:  # in seed order
+            runs.append(run)
+            print(f'seed {run["seed"]}: {run["result"]}, residual '
+                  f'{run["residual_rate_deg_s"]:.2f} deg/s', file=sys.stderr, flush=True)
     text = json.dumps({'benchmark': 'libration', 'case': MISSION.name, 'overrides': args.set,
                        'start_s': args.start_s, 'window_s': args.window_s, 'runs': runs}, indent=1)
     args.out.write_text(text + '\n')
