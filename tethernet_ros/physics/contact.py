@@ -36,6 +36,8 @@ N_FRAME = 9
 # bounds layout (float64[N_BOUNDS]): written by needs_rebuild (B_LIVE: by the build)
 B_FACTOR, B_SPIN_REACH, B_LIVE = 0, 1, 2
 N_BOUNDS = 3
+# what needs_rebuild finds: the list holds, must be rebuilt, or only lacks unfolded elements
+LIST_HOLDS, LIST_REBUILD, LIST_GROWS = 0, 1, 2
 ITERATIONS = 4   # sequential-impulse passes over the contacts of a step
 PUSHOUT = 0.2    # fraction of an existing penetration removed per step
 
@@ -271,22 +273,88 @@ def _pair_order(pairs, count, n_elements):
 
 @njit(cache=True, boundscheck=False)
 def update_list(net, state, contact, body, body_on, dt):
-    """Rebuild the candidate list if `needs_rebuild` says so (`node_budgets` for the frame
-    and the budgets, `build_pairs`); `moved` and `step` then hold this step's values."""
-    if not needs_rebuild(net, state, contact, dt):
+    """Keep the candidate list valid for this step: rebuild it if `needs_rebuild` says so
+    (`node_budgets` for the frame and the budgets, `build_pairs`), or add the elements
+    unfolded since (`add_unfolded`) if that is all that changed; `moved` and `step` then
+    hold this step's values."""
+    change = needs_rebuild(net, state, contact, dt)
+    if change == LIST_HOLDS:
         return
+    if change == LIST_GROWS and contact.listed.shape[0] == net.elem_i.shape[0]:
+        if add_unfolded(net, state, contact):
+            return
     node_budgets(state, contact, body, body_on)
     contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
     contact.x_build[:, :] = state.x
     contact.x_prev[:, :] = state.x
-    contact.bounds[B_LIVE] = np.sum(~state.folded)
+    contact.listed = ~state.folded
+    contact.bounds[B_LIVE] = np.sum(contact.listed)
     needs_rebuild(net, state, contact, dt)
     contact.stats[S_REBUILDS] += 1
 
 
 @njit(cache=True, boundscheck=False)
+def add_unfolded(net, state, contact):
+    """Add to the list the pairs of the elements unfolded since it was built: each tested
+    against every listed element as `build_pairs` would have tested it at the build (the
+    build's positions x_build and budgets), which holds while its nodes stay within their
+    budgets, as `needs_rebuild` checks for every live element from now on. The new pairs'
+    gap bounds are -1 (their closest points computed at the next step). False (nothing
+    added) if more than an eighth of the elements unfolded: a rebuild is cheaper then."""
+    folded, listed = state.folded, contact.listed
+    elem_i, elem_j, radius = net.elem_i, net.elem_j, net.elem_radius
+    xb, budget = contact.x_build, contact.budget
+    ne = elem_i.shape[0]
+    fresh = np.nonzero(~folded & ~listed)[0]
+    if 8 * fresh.shape[0] > ne:
+        return False
+    cap = 64
+    added = np.empty((cap, 2), np.int64)
+    count = 0
+    for e in fresh:
+        i = elem_i[e]
+        j = elem_j[e]
+        pad_e = radius[e] + max(budget[i], budget[j])
+        for f in range(ne):
+            if not listed[f]:
+                continue
+            c = elem_i[f]
+            d = elem_j[f]
+            if i == c or i == d or j == c or j == d:
+                continue
+            reach = pad_e + radius[f] + max(budget[c], budget[d])
+            if lines_apart(xb, i, j, c, d, reach):
+                continue
+            s, u = closest_params(point(xb, i), point(xb, j), point(xb, c), point(xb, d))
+            gx = (1 - s) * xb[i, 0] + s * xb[j, 0] - (1 - u) * xb[c, 0] - u * xb[d, 0]
+            gy = (1 - s) * xb[i, 1] + s * xb[j, 1] - (1 - u) * xb[c, 1] - u * xb[d, 1]
+            gz = (1 - s) * xb[i, 2] + s * xb[j, 2] - (1 - u) * xb[c, 2] - u * xb[d, 2]
+            if gx * gx + gy * gy + gz * gz > reach * reach:
+                continue
+            if count == cap:
+                added = grown(added)
+                cap *= 2
+            added[count, 0] = min(e, f)
+            added[count, 1] = max(e, f)
+            count += 1
+        listed[e] = True  # the later fresh elements are tested against this one too
+    k = contact.pairs.shape[0]
+    pairs = np.empty((k + count, 2), np.int64)
+    pairs[:k] = contact.pairs
+    pairs[k:] = added[:count]
+    gaps = np.full(k + count, -1.0)
+    gaps[:k] = contact.gaps
+    rank = _pair_order(pairs, k + count, ne)
+    contact.pairs, contact.gaps = pairs[rank], gaps[rank]
+    contact.bounds[B_LIVE] += fresh.shape[0]
+    return True
+
+
+@njit(cache=True, boundscheck=False)
 def needs_rebuild(net, state, contact, dt):
-    """True if the candidate list may miss a contact of this step (see `self_contact`).
+    """Whether the candidate list holds every contact of this step (see `self_contact`):
+    LIST_HOLDS, LIST_REBUILD (it may miss one), or LIST_GROWS (it would hold, but elements
+    have unfolded since it was built: `add_unfolded` takes them in).
 
     Writes each node's displacement since the build, in the build's frame, into the
     contact's `moved` and a bound on its displacement in this step, in that frame, into its
@@ -302,9 +370,10 @@ def needs_rebuild(net, state, contact, dt):
     nodes of a pair within its reach are at most that plus the reach apart); both go into
     the contact's `bounds`. Rebuild when a live element's larger displacement plus k times
     its larger step plus half the spin reach exceeds its inflation (the larger budget of its
-    nodes), or when an element has unfolded since the build (folded ones are not listed):
-    an unlisted pair, further apart than the sum of its elements' inflations at the build,
-    is then further apart than its closing_reach.
+    nodes): an unlisted pair, further apart than the sum of its elements' inflations at the
+    build, is then further apart than its closing_reach. Folded elements are not listed; one
+    that has unfolded since the build is within its budget too when no rebuild is due, so
+    its pairs can be found from the build's positions (LIST_GROWS).
     """
     x, v, x_build, frame = state.x, state.v, contact.x_build, contact.frame
     budget, moved, steps = contact.budget, contact.moved, contact.step
@@ -364,7 +433,9 @@ def needs_rebuild(net, state, contact, dt):
         if (max(moved[i], moved[j]) + factor * max(steps[i], steps[j]) + 0.5 * spin_reach
                 > max(budget[i], budget[j])):
             rebuild = True
-    return rebuild or live != bounds[B_LIVE]
+    if rebuild:
+        return LIST_REBUILD
+    return LIST_GROWS if live != bounds[B_LIVE] else LIST_HOLDS
 
 
 @njit(cache=True, boundscheck=False)

@@ -99,7 +99,7 @@ class ContactState(structref.StructRefProxy):
     """Self-contact: the Verlet candidate list, its reference frame and the statistics."""
 
     def __new__(cls, pairs, gaps, x_build, x_prev, frame, frame_elapsed_s, budget, moved,
-                step, bounds, friction, skin_m, horizon_s, stats, scheme=0):
+                step, bounds, friction, skin_m, horizon_s, stats, scheme=0, listed=None):
         """Pairs (k, 2) int64 candidate elements and gaps (k,) m lower bounds on their
         surface gaps (the kernels replace both on a rebuild and update the bounds at every
         step); x_build (n, 3) m, positions at that build; x_prev (n, 3) m, at the last
@@ -110,15 +110,17 @@ class ContactState(structref.StructRefProxy):
         reach factor, the spin reach (m) and the live elements at the build; friction,
         Coulomb coefficient; skin_m m and horizon_s s of the budget; stats (N_STATS,)
         accumulated counters (contact.S_*); scheme, the narrow phase and relaxation
-        (contact_fast.SCHEMES: 0 reference, 1 fast)."""
+        (contact_fast.SCHEMES: 0 reference, 1 fast); listed (e,) bool, the elements the list
+        holds (live at its build or added since; sized by the first build if empty)."""
+        listed = np.zeros(0, np.bool_) if listed is None else listed
         return _new_contact_state(pairs, gaps, x_build, x_prev, frame, float(frame_elapsed_s),
                                   budget, moved, step, bounds, float(friction),
-                                  float(skin_m), float(horizon_s), stats, int(scheme))
+                                  float(skin_m), float(horizon_s), stats, int(scheme), listed)
 
 
 _define(ContactState, ContactStateType, (
     'pairs', 'gaps', 'x_build', 'x_prev', 'frame', 'frame_elapsed_s', 'budget', 'moved', 'step',
-    'bounds', 'friction', 'skin_m', 'horizon_s', 'stats', 'scheme'))
+    'bounds', 'friction', 'skin_m', 'horizon_s', 'stats', 'scheme', 'listed'))
 
 
 @njit(cache=True)
