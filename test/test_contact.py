@@ -2,11 +2,13 @@
 
 import numpy as np
 import pytest
+from numba import njit
 
 from tethernet_ros.config import load_config
-from tethernet_ros.physics.contact import closest_params
+from tethernet_ros.physics.contact import B_LIVE, S_REBUILDS, build_pairs, closest_params
 from tethernet_ros.physics.model import SIDE, build_model
 from tethernet_ros.physics.solver import Solver
+from tethernet_ros.physics.state import NetState
 
 from conftest import CONFIG_DIR, chain, make_model
 
@@ -169,3 +171,30 @@ def test_tether_sliding_along_a_tether_decelerates_as_coulomb_predicts(scheme):
     s.advance(int(round(0.2 / s.dt_s)))
     assert s.v[2:, 0].mean() == pytest.approx(v0 - mu * g * s.time_s, rel=0.02)
     assert abs(s.v[:2, 0]).max() < 1e-6  # A held by the plate
+
+
+@njit
+def _list_of(contact):
+    return (contact.pairs.copy(), contact.x_build.copy(), contact.budget.copy(),
+            contact.stats[S_REBUILDS], contact.bounds[B_LIVE])
+
+
+def test_an_unfolding_element_joins_the_list_as_the_build_would_have_listed_it():
+    """Between rebuilds, an element that unfolds is added from the build's positions and
+    budgets: the list is then the one a build at that instant's positions, with the
+    elements unfolded now, would have made."""
+    cfg = load_config(CONFIG_DIR / 'paper_deployment.yaml', ['contact.self_enabled=true'])
+    s = Solver(build_model(cfg, 0), cfg)
+    _, _, _, rebuilds, live = _list_of(s._contact)
+    grown = 0
+    for _ in range(int(round(1.2 / s.dt_s))):
+        s.advance(1)
+        pairs, x_build, budget, now_rebuilds, now_live = _list_of(s._contact)
+        if now_rebuilds == rebuilds and now_live > live:
+            grown += 1
+            at_build = NetState(x=x_build, v=s.v.copy(), force=np.zeros_like(s.x),
+                                tension=np.zeros(s.model.n_elements), folded=s.folded.copy())
+            expected, _ = build_pairs(s._net, at_build, budget)
+            np.testing.assert_array_equal(pairs, expected)
+        rebuilds, live = now_rebuilds, now_live
+    assert grown >= 10
