@@ -210,8 +210,10 @@ def test_the_recording_holds_the_post_capture_entities_with_the_bags_values(miss
                           ('/post/momentum/along_line', 'momentum_along_line'),
                           ('/post/momentum/along_bridle_axis', 'momentum_along_bridle_axis')):
             assert _at(rec[path], t) == metrics[t][key] >= 0.0, (path, t)
-    assert min(rec['/post/rate/axial_rate_deg_s']['sim_time']) == pytest.approx(
-        outcome['closed_s'], abs=1e-9)
+    # from the first ~/metrics logged at or after the closing (it goes out at metrics_rate_hz
+    # of wall time, so whether one falls on the closing instant itself depends on the timing)
+    first = min(t for t in metrics if t >= outcome['closed_s'] - 1e-9)
+    assert min(rec['/post/rate/axial_rate_deg_s']['sim_time']) == pytest.approx(first, abs=1e-9)
     # the momentum's arrow: from the target's centre, along H = R I w
     arrows = rec['/target/momentum']
     assert np.allclose(np.linalg.norm(np.concatenate(arrows['Arrows3D:vectors']), axis=1),
