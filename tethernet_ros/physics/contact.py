@@ -33,7 +33,8 @@ N_STATS = 5
 # frame layout (float64[N_FRAME]): the build's reference frame, a rigid motion
 FRAME_VELOCITY, FRAME_SPIN, FRAME_ORIGIN = 0, 3, 6
 N_FRAME = 9
-# bounds layout (float64[N_BOUNDS]): written by needs_rebuild (B_LIVE: by the build)
+# bounds layout (float64[N_BOUNDS]): written by needs_rebuild (B_LIVE, the listed elements:
+# by the build and add_unfolded)
 B_FACTOR, B_SPIN_REACH, B_LIVE = 0, 1, 2
 N_BOUNDS = 3
 # what needs_rebuild finds: the list holds, must be rebuilt, or only lacks unfolded elements
@@ -81,6 +82,16 @@ def closest_params(a, b, c, d):
         u = 1.0
         s = min(max((b - c) / a, 0.0), 1.0)
     return s, u
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def segment_distance_sq(x, a, b, c, d):
+    """The squared distance (m^2) between the segments from node a to b and from c to d."""
+    s, u = closest_params(point(x, a), point(x, b), point(x, c), point(x, d))
+    gx = (1 - s) * x[a, 0] + s * x[b, 0] - (1 - u) * x[c, 0] - u * x[d, 0]
+    gy = (1 - s) * x[a, 1] + s * x[b, 1] - (1 - u) * x[c, 1] - u * x[d, 1]
+    gz = (1 - s) * x[a, 2] + s * x[b, 2] - (1 - u) * x[c, 2] - u * x[d, 2]
+    return gx * gx + gy * gy + gz * gz
 
 
 @njit(cache=True, boundscheck=False)
@@ -218,11 +229,7 @@ def build_pairs(net, state, budget):
             reach = pad[p] + pad[q]
             if lines_apart(x, ai, aj, bi, bj, reach):
                 continue
-            s, u = closest_params(point(x, ai), point(x, aj), point(x, bi), point(x, bj))
-            gx = (1 - s) * x[ai, 0] + s * x[aj, 0] - (1 - u) * x[bi, 0] - u * x[bj, 0]
-            gy = (1 - s) * x[ai, 1] + s * x[aj, 1] - (1 - u) * x[bi, 1] - u * x[bj, 1]
-            gz = (1 - s) * x[ai, 2] + s * x[aj, 2] - (1 - u) * x[bi, 2] - u * x[bj, 2]
-            dist_sq = gx * gx + gy * gy + gz * gz
+            dist_sq = segment_distance_sq(x, ai, aj, bi, bj)
             if dist_sq > reach * reach:
                 continue
             if count == cap:
@@ -325,11 +332,7 @@ def add_unfolded(net, state, contact):
             reach = pad_e + radius[f] + max(budget[c], budget[d])
             if lines_apart(xb, i, j, c, d, reach):
                 continue
-            s, u = closest_params(point(xb, i), point(xb, j), point(xb, c), point(xb, d))
-            gx = (1 - s) * xb[i, 0] + s * xb[j, 0] - (1 - u) * xb[c, 0] - u * xb[d, 0]
-            gy = (1 - s) * xb[i, 1] + s * xb[j, 1] - (1 - u) * xb[c, 1] - u * xb[d, 1]
-            gz = (1 - s) * xb[i, 2] + s * xb[j, 2] - (1 - u) * xb[c, 2] - u * xb[d, 2]
-            if gx * gx + gy * gy + gz * gz > reach * reach:
+            if segment_distance_sq(xb, i, j, c, d) > reach * reach:
                 continue
             if count == cap:
                 added = grown(added)
