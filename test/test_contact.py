@@ -5,7 +5,7 @@ import pytest
 from numba import njit
 
 from tethernet_ros.config import load_config
-from tethernet_ros.physics.contact import B_LIVE, S_REBUILDS, build_pairs, closest_params
+from tethernet_ros.physics.contact import S_REBUILDS, build_pairs, closest_params
 from tethernet_ros.physics.model import SIDE, build_model
 from tethernet_ros.physics.solver import Solver
 from tethernet_ros.physics.state import NetState
@@ -176,7 +176,7 @@ def test_tether_sliding_along_a_tether_decelerates_as_coulomb_predicts(scheme):
 @njit
 def _list_of(contact):
     return (contact.pairs.copy(), contact.x_build.copy(), contact.budget.copy(),
-            contact.stats[S_REBUILDS], contact.bounds[B_LIVE])
+            contact.stats[S_REBUILDS], np.sum(contact.listed))
 
 
 def test_an_unfolding_element_joins_the_list_as_the_build_would_have_listed_it():

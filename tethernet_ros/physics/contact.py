@@ -33,10 +33,9 @@ N_STATS = 5
 # frame layout (float64[N_FRAME]): the build's reference frame, a rigid motion
 FRAME_VELOCITY, FRAME_SPIN, FRAME_ORIGIN = 0, 3, 6
 N_FRAME = 9
-# bounds layout (float64[N_BOUNDS]): written by needs_rebuild (B_LIVE, the listed elements:
-# by the build and add_unfolded)
-B_FACTOR, B_SPIN_REACH, B_LIVE = 0, 1, 2
-N_BOUNDS = 3
+# bounds layout (float64[N_BOUNDS]): written by needs_rebuild
+B_FACTOR, B_SPIN_REACH = 0, 1
+N_BOUNDS = 2
 # what needs_rebuild finds: the list holds, must be rebuilt, or only lacks unfolded elements
 LIST_HOLDS, LIST_REBUILD, LIST_GROWS = 0, 1, 2
 ITERATIONS = 4   # sequential-impulse passes over the contacts of a step
@@ -295,7 +294,6 @@ def update_list(net, state, contact, body, body_on, dt):
     contact.x_build[:, :] = state.x
     contact.x_prev[:, :] = state.x
     contact.listed = ~state.folded
-    contact.bounds[B_LIVE] = np.sum(contact.listed)
     needs_rebuild(net, state, contact, dt)
     contact.stats[S_REBUILDS] += 1
 
@@ -349,7 +347,6 @@ def add_unfolded(net, state, contact):
     gaps[:k] = contact.gaps
     rank = _pair_order(pairs, k + count, ne)
     contact.pairs, contact.gaps = pairs[rank], gaps[rank]
-    contact.bounds[B_LIVE] += fresh.shape[0]
     return True
 
 
@@ -425,12 +422,13 @@ def needs_rebuild(net, state, contact, dt):
                      + dt * dt * spin * drift)
         moved[i] = d
         steps[i] = step
-    live = 0
-    rebuild = False
+    listed = contact.listed
+    sized = listed.shape[0] == elem_i.shape[0]  # not before the first build
+    rebuild = grows = False
     for e in range(elem_i.shape[0]):
         if folded[e]:
             continue
-        live += 1
+        grows = grows or not (sized and listed[e])
         i = elem_i[e]
         j = elem_j[e]
         if (max(moved[i], moved[j]) + factor * max(steps[i], steps[j]) + 0.5 * spin_reach
@@ -438,7 +436,7 @@ def needs_rebuild(net, state, contact, dt):
             rebuild = True
     if rebuild:
         return LIST_REBUILD
-    return LIST_GROWS if live != bounds[B_LIVE] else LIST_HOLDS
+    return LIST_GROWS if grows else LIST_HOLDS
 
 
 @njit(cache=True, boundscheck=False)

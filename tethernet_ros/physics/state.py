@@ -107,7 +107,7 @@ class ContactState(structref.StructRefProxy):
         the build (a rigid motion: velocity m/s, angular velocity rad/s, origin m); budget
         (n,) m, each node's inflation; moved (n,) m, its displacement in that frame; step
         (n,) m, a bound on its displacement in this step; bounds (contact.N_BOUNDS,), the
-        reach factor, the spin reach (m) and the number of listed elements; friction,
+        reach factor and the spin reach (m); friction,
         Coulomb coefficient; skin_m m and horizon_s s of the budget; stats (N_STATS,)
         accumulated counters (contact.S_*); scheme, the narrow phase and relaxation
         (contact_fast.SCHEMES: 0 reference, 1 fast); listed (e,) bool, the elements the list

@@ -55,8 +55,8 @@ class Stepping:
         self._publish_due(now)
 
     def _advance(self, now: float) -> None:
-        """A tick's stepping: the steps the pacer owes, for at most TICK_WALL_S of wall time,
-        or TICK_WALL_S of them at factor 0."""
+        """A tick's stepping: the steps the pacer owes, for at most TICK_WALL_S of wall time;
+        at factor 0, as many as TICK_WALL_S of wall time takes."""
         run, node_cfg = self.run, self.cfg.node
         factor, period = node_cfg.real_time_factor, 1.0 / node_cfg.step_rate_hz
         if factor > 0:
