@@ -551,22 +551,31 @@ def self_contact(net, state, contact, dt):
         node[count, 3] = d
         count += 1
     acc = np.zeros(count)          # accumulated normal impulse
-    # a contact that did not push, none of whose nodes has been pushed since, would not push
-    # now either: skipped (the same impulses, bit for bit, for a fraction of the passes)
-    pushes = 0
-    pushed_at = np.zeros(n, np.int64)   # per node: the push count when it was last pushed
-    seen_at = np.full(count, -1, np.int64)  # per contact: the push count at its last pass
+    # A contact that did not push is revisited only once its nodes have taken enough kicks
+    # since to make it push: its normal velocity vn moves by at most (1 - s)|dv_a| + s|dv_b|
+    # + (1 - u)|dv_c| + u|dv_d|, and a push kicks each of its nodes by at most w_k |jn|
+    # sqrt(1 + mu^2). Exact: a relaxation that does not push changes nothing (same bits).
+    kicked = np.zeros(n)             # per node: the bound on its |dv| summed over the pushes
+    slack = np.full(count, -1.0)     # per contact, at its last pass: vn - target_vn, if >= 0
+    seen = np.zeros(count)           # ... and its weighted kicks then
+    fan = math.sqrt(1.0 + mu * mu)   # |impulse| / |normal impulse| at most
     active = 0
     for it in range(ITERATIONS):
         for k in range(count):
-            if acc[k] == 0.0 and seen_at[k] >= max(pushed_at[node[k, 0]], pushed_at[node[k, 1]],
-                                                   pushed_at[node[k, 2]], pushed_at[node[k, 3]]):
+            a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
+            s, u = geo[k, 0], geo[k, 1]
+            now = (1 - s) * kicked[a] + s * kicked[b] + (1 - u) * kicked[c] + u * kicked[d]
+            if acc[k] == 0.0 and now - seen[k] < slack[k] * (1.0 - 1e-9) - 1e-12:
                 continue
-            seen_at[k] = pushes
-            if _relax(v, geo, node, acc, k, mu, dt):
-                pushes += 1
-                for m in range(4):
-                    pushed_at[node[k, m]] = pushes
+            before = acc[k]
+            slack[k] = _relax(v, geo, node, acc, k, mu, dt)
+            seen[k] = now
+            if slack[k] < 0.0:
+                kick = abs(acc[k] - before) * fan
+                kicked[a] += geo[k, 6] * kick
+                kicked[b] += geo[k, 7] * kick
+                kicked[c] += geo[k, 8] * kick
+                kicked[d] += geo[k, 9] * kick
                 if it == 0:
                     active += 1
     stats[S_CANDIDATES] += n_pairs
@@ -603,7 +612,8 @@ def closing_reach(v, a, b, c, d, dt):
 
 @njit(cache=True, boundscheck=False)
 def _relax(v, geo, node, acc, k, mu, dt):
-    """One sequential-impulse update of contact k; True if it pushed."""
+    """One sequential-impulse update of contact k: -1.0 if it pushed, else its slack
+    vn - target_vn >= 0 (by how much its normal velocity may drop before it pushes)."""
     s, u = geo[k, 0], geo[k, 1]
     nx, ny, nz, gap = geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5]
     a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
@@ -613,15 +623,15 @@ def _relax(v, geo, node, acc, k, mu, dt):
     vn = rvx * nx + rvy * ny + rvz * nz
     w = geo[k, 10]
     if w <= 0.0:
-        return False
+        return math.inf
     target_vn = -gap / dt if gap >= 0.0 else -PUSHOUT * gap / dt
     total = max(acc[k] + (target_vn - vn) / w, 0.0)
     jn = total - acc[k]
     acc[k] = total
     if total <= 0.0:
-        return False
+        return max(vn - target_vn, 0.0)
     apply_impulse(v, geo, node, k, jn, rvx, rvy, rvz, vn, mu)
-    return True
+    return -1.0
 
 
 @njit(cache=True, boundscheck=False, inline='always')
