@@ -492,17 +492,24 @@ def self_contact(net, state, contact, dt):
                                         + (v[i, 2] - mean_v[2]) ** 2)
         for k in range(3):
             x_prev[i, k] = x[i, k]
+    # the same per element (the larger of its nodes'), read by every candidate it is in
+    n_elements = elem_i.shape[0]
+    elem_lost = np.empty(n_elements)
+    elem_speed = np.empty(n_elements)
+    for e in range(n_elements):
+        elem_lost[e] = max(lost[elem_i[e]], lost[elem_j[e]])
+        elem_speed[e] = max(speed[elem_i[e]], speed[elem_j[e]])
     for p in range(n_pairs):
         e1 = pairs[p, 0]
         e2 = pairs[p, 1]
+        gaps[p] -= elem_lost[e1] + elem_lost[e2]
+        reach_step = elem_speed[e1] + elem_speed[e2]
+        if gaps[p] > reach_step:
+            continue
         a = elem_i[e1]
         b = elem_j[e1]
         c = elem_i[e2]
         d = elem_j[e2]
-        gaps[p] -= max(lost[a], lost[b]) + max(lost[c], lost[d])
-        reach_step = max(speed[a], speed[b]) + max(speed[c], speed[d])
-        if gaps[p] > reach_step:
-            continue
         # cheap reject: bounding spheres of the two segments, with that approach
         mx = 0.5 * (x[a, 0] + x[b, 0] - x[c, 0] - x[d, 0])
         my = 0.5 * (x[a, 1] + x[b, 1] - x[c, 1] - x[d, 1])
