@@ -152,24 +152,30 @@ def fast_contact(net, state, contact, dt):
         count += 1
     x_prev[:, :] = x
     acc = np.zeros(count)
-    # as in the reference: a contact not pushing, none of whose nodes has been pushed since
-    # its last update, would not push now either
-    pushes = 0
-    pushed_at = np.zeros(n, np.int64)
-    seen_at = np.full(count, -1, np.int64)
+    # as in the reference: a contact not pushing is revisited only once the pushes since its
+    # last update can have moved its normal velocity past its slack (contact.self_contact)
+    kicked = np.zeros(n)
+    slack = np.full(count, -1.0)
+    seen = np.zeros(count)
+    fan = math.sqrt(1.0 + mu * mu)
     active = 0
     for it in range(ITERATIONS):
         change = 0.0
         for k in range(count):
-            if acc[k] == 0.0 and seen_at[k] >= max(pushed_at[node[k, 0]], pushed_at[node[k, 1]],
-                                                   pushed_at[node[k, 2]], pushed_at[node[k, 3]]):
+            a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
+            s, u = geo[k, 0], geo[k, 1]
+            now = (1 - s) * kicked[a] + s * kicked[b] + (1 - u) * kicked[c] + u * kicked[d]
+            if acc[k] == 0.0 and now - seen[k] < slack[k] * (1.0 - 1e-9) - 1e-12:
                 continue
-            seen_at[k] = pushes
-            dvn = _relax(v, geo, node, acc, k, mu, dt)
+            before = acc[k]
+            dvn, slack[k] = _relax(v, geo, node, acc, k, mu, dt)
+            seen[k] = now
             if dvn > 0.0:
-                pushes += 1
-                for m in range(4):
-                    pushed_at[node[k, m]] = pushes
+                kick = abs(acc[k] - before) * fan
+                kicked[a] += geo[k, 6] * kick
+                kicked[b] += geo[k, 7] * kick
+                kicked[c] += geo[k, 8] * kick
+                kicked[d] += geo[k, 9] * kick
                 if it == 0 and acc[k] > 0.0:
                     active += 1
                 change = max(change, dvn)
@@ -196,13 +202,14 @@ def _corner_max(y, y0, a, b, c, d):
 @njit(cache=True, boundscheck=False)
 def _relax(v, geo, node, acc, k, mu, dt):
     """One sequential-impulse update of contact k (`contact._relax`'s); returns by how much
-    it changed the contact's normal velocity (m/s, 0 if not at all)."""
+    it changed the contact's normal velocity (m/s, 0 if not at all) and, if not at all, its
+    slack vn - target_vn >= 0 (else -1)."""
     s, u = geo[k, 0], geo[k, 1]
     nx, ny, nz, gap = geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5]
     a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
     w = geo[k, 10]
     if w <= 0.0:
-        return 0.0
+        return 0.0, math.inf
     rvx = (1 - s) * v[a, 0] + s * v[b, 0] - (1 - u) * v[c, 0] - u * v[d, 0]
     rvy = (1 - s) * v[a, 1] + s * v[b, 1] - (1 - u) * v[c, 1] - u * v[d, 1]
     rvz = (1 - s) * v[a, 2] + s * v[b, 2] - (1 - u) * v[c, 2] - u * v[d, 2]
@@ -212,6 +219,6 @@ def _relax(v, geo, node, acc, k, mu, dt):
     jn = total - acc[k]
     acc[k] = total
     if jn == 0.0:
-        return 0.0
+        return 0.0, max(vn - target_vn, 0.0)
     apply_impulse(v, geo, node, k, jn, rvx, rvy, rvz, vn, mu)
-    return abs(jn) * w
+    return abs(jn) * w, -1.0
