@@ -90,11 +90,12 @@ def _config(subdivisions: int, scheme: str):
     return load_config(MISSION, [f'net.subdivisions={subdivisions}', f'contact.scheme={scheme}'])
 
 
-def _run_to_start(subdivisions: int, scheme: str) -> CaptureRun:
+def run_to_start(subdivisions: int, scheme: str, start_s: float = START_S) -> CaptureRun:
+    """The default mission run to start_s (the dense phase at START_S)."""
     cfg = _config(subdivisions, scheme)
     run = CaptureRun(cfg)
     run.launch()
-    while run.time_s < START_S:
+    while run.time_s < start_s:
         run.advance(run.stride)
     return run
 
@@ -129,7 +130,7 @@ def stage_row(subdivisions: int, scheme: str) -> dict:
         call()
     per_stage: dict[str, list[float]] = {}
     for _ in range(REPEATS):
-        run = _run_to_start(subdivisions, scheme)
+        run = run_to_start(subdivisions, scheme)
         s = run.solver
         calls = _stages(run, scheme)
         empty = []
@@ -151,7 +152,7 @@ def stage_row(subdivisions: int, scheme: str) -> dict:
             per_stage.setdefault(name, []).append(wall_s / STEPS * 1e6)
         stats = s.contact_stats - stats0
         staged = run
-    reference = _run_to_start(subdivisions, scheme)
+    reference = run_to_start(subdivisions, scheme)
     r = reference.solver
     kernels.advance_contact(r._net, r._state, r._contact, r._target, r.rig.container, r.dt_s,
                             STEPS, r.time_s, True, True)

@@ -4,7 +4,8 @@ one JSON object and writes bench/results/dense_step.json (or --out).
 Run: python bench/dense_step.py [--scheme reference|fast] [--subdivisions 1 4] [--start-s 7]
 
 For each subdivision the default mission (config/default.yaml) is run through CaptureRun to
---start-s (the net wrapped on the body, its line closed: the dense phase), then STEPS steps of
+--start-s (bench/contact_stages.py's `run_to_start`; the net wrapped on the body, its line
+closed: the dense phase), then STEPS steps of
 `kernels.advance_contact` are timed on that state (wall and thread CPU, the best of REPEATS
 runs, each from a fresh run to the same state), once with the tether-tether and target
 contact off (`truss_and_rig_us`: forces, tethers, integration) and once on (`dense_us`).
@@ -25,25 +26,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / 'bench'))
+from contact_stages import run_to_start  # noqa: E402
+
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
-from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.physics import kernels  # noqa: E402
 from tethernet_ros.physics.contact import S_ACTIVE, S_CANDIDATES, S_REBUILDS  # noqa: E402
 
-MISSION = ROOT / 'config' / 'default.yaml'
 RESULTS = ROOT / 'bench' / 'results' / 'dense_step.json'
 STEPS = 1000
 REPEATS = 2
-
-
-def dense_state(subdivisions: int, scheme: str, start_s: float) -> CaptureRun:
-    """The default mission run to start_s."""
-    cfg = load_config(MISSION, [f'net.subdivisions={subdivisions}', f'contact.scheme={scheme}'])
-    run = CaptureRun(cfg)
-    run.launch()
-    while run.time_s < start_s - 1e-9:
-        run.advance(run.stride)
-    return run
 
 
 def timed(run: CaptureRun, contact_on: bool) -> dict:
@@ -68,7 +60,7 @@ def row(subdivisions: int, scheme: str, start_s: float) -> dict:
     best: dict[bool, dict] = {}
     for contact_on in (False, True):
         for _ in range(REPEATS):
-            one = timed(dense_state(subdivisions, scheme, start_s), contact_on)
+            one = timed(run_to_start(subdivisions, scheme, start_s), contact_on)
             if contact_on in best and best[contact_on]['state_md5'] != one['state_md5']:
                 raise RuntimeError('two runs to the same state differ')
             if contact_on not in best or one['wall_us'] < best[contact_on]['wall_us']:

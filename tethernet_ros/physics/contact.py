@@ -569,20 +569,14 @@ def self_contact(net, state, contact, dt):
     active = 0
     for it in range(ITERATIONS):
         for k in range(count):
-            a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
-            s, u = geo[k, 0], geo[k, 1]
-            now = (1 - s) * kicked[a] + s * kicked[b] + (1 - u) * kicked[c] + u * kicked[d]
-            if acc[k] == 0.0 and now - seen[k] < slack[k] * (1.0 - 1e-9) - 1e-12:
+            now = weighted_kicks(kicked, geo, node, k)
+            if acc[k] == 0.0 and cannot_push(now - seen[k], slack[k]):
                 continue
             before = acc[k]
             slack[k] = _relax(v, geo, node, acc, k, mu, dt)
             seen[k] = now
             if slack[k] < 0.0:
-                kick = abs(acc[k] - before) * fan
-                kicked[a] += geo[k, 6] * kick
-                kicked[b] += geo[k, 7] * kick
-                kicked[c] += geo[k, 8] * kick
-                kicked[d] += geo[k, 9] * kick
+                kick_nodes(kicked, geo, node, k, abs(acc[k] - before) * fan)
                 if it == 0:
                     active += 1
     stats[S_CANDIDATES] += n_pairs
@@ -615,6 +609,29 @@ def closing_reach(v, a, b, c, d, dt):
     """2 dt max |v_i - v_j|, i in (a, b), j in (c, d): twice what segments a-b and c-d can
     close in one step at their nodes' velocities (m)."""
     return 2.0 * dt * corner_speed(v, a, b, c, d)
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def weighted_kicks(kicked, geo, node, k):
+    """(1 - s) kicked_a + s kicked_b + (1 - u) kicked_c + u kicked_d of contact k: a bound
+    on how far its normal velocity has moved since the nodes' kicks were zero."""
+    s, u = geo[k, 0], geo[k, 1]
+    return ((1 - s) * kicked[node[k, 0]] + s * kicked[node[k, 1]] + (1 - u) * kicked[node[k, 2]]
+            + u * kicked[node[k, 3]])
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def cannot_push(moved, slack):
+    """A contact whose normal velocity lay `slack` (>= 0) above its target and has moved by
+    at most `moved` since, with a margin for rounding: it would not push now."""
+    return moved < slack * (1.0 - 1e-9) - 1e-12
+
+
+@njit(cache=True, boundscheck=False, inline='always')
+def kick_nodes(kicked, geo, node, k, impulse):
+    """Add to contact k's nodes' kicks the bound w_k |impulse| on their velocity change."""
+    for m in range(4):
+        kicked[node[k, m]] += geo[k, 6 + m] * impulse
 
 
 @njit(cache=True, boundscheck=False)

@@ -33,11 +33,14 @@ from tethernet_ros.physics.contact import (
     S_CANDIDATES,
     S_MAX_PENETRATION,
     apply_impulse,
+    cannot_push,
     closest_params,
     corner_speed,
     grown,
+    kick_nodes,
     lines_apart,
     point,
+    weighted_kicks,
 )
 
 SCHEMES = ('reference', 'fast')  # contact.scheme, as ContactState.scheme holds it
@@ -162,20 +165,14 @@ def fast_contact(net, state, contact, dt):
     for it in range(ITERATIONS):
         change = 0.0
         for k in range(count):
-            a, b, c, d = node[k, 0], node[k, 1], node[k, 2], node[k, 3]
-            s, u = geo[k, 0], geo[k, 1]
-            now = (1 - s) * kicked[a] + s * kicked[b] + (1 - u) * kicked[c] + u * kicked[d]
-            if acc[k] == 0.0 and now - seen[k] < slack[k] * (1.0 - 1e-9) - 1e-12:
+            now = weighted_kicks(kicked, geo, node, k)
+            if acc[k] == 0.0 and cannot_push(now - seen[k], slack[k]):
                 continue
             before = acc[k]
             dvn, slack[k] = _relax(v, geo, node, acc, k, mu, dt)
             seen[k] = now
             if dvn > 0.0:
-                kick = abs(acc[k] - before) * fan
-                kicked[a] += geo[k, 6] * kick
-                kicked[b] += geo[k, 7] * kick
-                kicked[c] += geo[k, 8] * kick
-                kicked[d] += geo[k, 9] * kick
+                kick_nodes(kicked, geo, node, k, abs(acc[k] - before) * fan)
                 if it == 0 and acc[k] > 0.0:
                     active += 1
                 change = max(change, dvn)
