@@ -30,16 +30,9 @@ from numba import njit
 from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
 from tethernet_ros.physics import kernels
-from tethernet_ros.physics.contact import (
-    N_FRAME,
-    S_ACTIVE,
-    S_CANDIDATES,
-    S_REBUILDS,
-    S_STEPS,
-    self_contact,
-    update_list,
-)
+from tethernet_ros.physics.contact import S_ACTIVE, S_CANDIDATES, S_REBUILDS, S_STEPS, self_contact
 from tethernet_ros.physics.contact_fast import fast_contact
+from tethernet_ros.physics.contact_list import N_FRAME, update_list
 from tethernet_ros.physics.rigging import L_ACTIVE
 from tethernet_ros.physics.target import integrate_target, rigid_motion, target_contact
 from tethernet_ros.physics.tether import tether_step, wrench_step

@@ -5,7 +5,8 @@ import pytest
 from numba import njit
 
 from tethernet_ros.config import load_config
-from tethernet_ros.physics.contact import S_REBUILDS, build_pairs, closest_params
+from tethernet_ros.physics.contact import S_REBUILDS, closest_params
+from tethernet_ros.physics.contact_list import build_pairs
 from tethernet_ros.physics.model import SIDE, build_model
 from tethernet_ros.physics.solver import Solver
 from tethernet_ros.physics.state import NetState

@@ -10,7 +10,8 @@ from tethernet_ros.control.intake import Commands
 from tethernet_ros.control.sense import Pair, Sense
 from tethernet_ros.control.two_point import swings, twist_error_rad, two_point_command
 from tethernet_ros.errors import ConfigError
-from tethernet_ros.physics.contact import N_BOUNDS, N_FRAME, N_STATS
+from tethernet_ros.physics.contact import N_STATS
+from tethernet_ros.physics.contact_list import N_BOUNDS, N_FRAME
 from tethernet_ros.physics.model import build_model
 from tethernet_ros.physics.rigging import Rigging
 from tethernet_ros.physics.sleep import advance_asleep

@@ -11,15 +11,9 @@ import numpy as np
 from numba import njit
 
 from tethernet_ros.physics.closing import line_forces, reel_in
-from tethernet_ros.physics.contact import (
-    N_BOUNDS,
-    N_FRAME,
-    N_STATS,
-    S_STEPS,
-    self_contact,
-    update_list,
-)
+from tethernet_ros.physics.contact import N_STATS, S_STEPS, self_contact
 from tethernet_ros.physics.contact_fast import FAST, SCHEMES, fast_contact
+from tethernet_ros.physics.contact_list import N_BOUNDS, N_FRAME, update_list
 from tethernet_ros.physics.rigging import (
     L_ACTIVE,
     L_DRUM,

@@ -9,8 +9,6 @@ from tethernet_ros.config import Config
 from tethernet_ros.errors import DivergenceError, ModelError
 from tethernet_ros.physics import kernels
 from tethernet_ros.physics.contact import (
-    N_BOUNDS,
-    N_FRAME,
     N_STATS,
     S_ACTIVE,
     S_CANDIDATES,
@@ -20,6 +18,7 @@ from tethernet_ros.physics.contact import (
     element_radius,
 )
 from tethernet_ros.physics.contact_fast import SCHEMES
+from tethernet_ros.physics.contact_list import N_BOUNDS, N_FRAME
 from tethernet_ros.physics.model import NetModel, build_model, tether_properties
 from tethernet_ros.physics.rigging import Rigging
 from tethernet_ros.physics.sleep import NetSleep, advance_asleep, merge, split

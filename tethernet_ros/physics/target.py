@@ -153,7 +153,7 @@ def _angular_velocity_into(inv_i, angular_momentum, out):
 @njit(cache=True, boundscheck=False)
 def rigid_motion(target, out):
     """The body's motion now into `out` (9,): velocity (3), angular velocity (3), centre
-    (3): the layout of contact.FRAME_*."""
+    (3): the layout of contact_list.FRAME_*."""
     out[0:3] = target.velocity
     w = angular_velocity(inverse_inertia_world(rotation(target.quaternion), target.params),
                          target.angular_momentum)
