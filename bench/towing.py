@@ -13,6 +13,10 @@ truss-only step of the same process (ns per element-step, the paper's deployment
 rate, detumbled time, peak tether tension, closest approach; the target's rate over the 10 s
 after the net first fell asleep against the full model's (both runs are the same run until
 then: nothing differs before the first sleep), as RMS; and the acceptance checks per case.
+With `--floor-spin-deg-s` (15.000001: the detumble's chaos floor) the base case's seeds are
+flown by both models at that initial spin too, and `chaos_floor` says how far a model's
+16-run median moves for that change, and compares the models on the pooled runs (bootstrap
+90 % intervals of the medians and of their ratio).
 Two processes at most (the machine has two cores).
 """
 from __future__ import annotations
@@ -48,6 +52,7 @@ CASES = {
 MODELS = ('full', 'rigid')
 PHASES = ('until closed', 'towing awake', 'towing asleep')
 FOLLOW_S = 10.0  # the window after the first sleep compared state by state
+RESAMPLES = 20000  # bootstrap resamples of the chaos floor's intervals (seeded)
 # the issue's bars (distributions: the detumble is chaotic)
 MEDIAN_FRACTION, PEAK_TENSION_N, CLOSEST_M, FOLLOW_RMS_DEG_S = 0.15, 1.0, 1.0, 0.1
 
@@ -186,13 +191,57 @@ def _checks(pairs: list[tuple[dict, dict]]) -> dict:
     return out
 
 
+def _interval(values: np.ndarray) -> list[float]:
+    """The 5th and 95th percentiles."""
+    return [float(v) for v in np.percentile(values, [5, 95])]
+
+
+def _chaos_floor(runs: dict[tuple[str, bool], list[dict]]) -> dict:
+    """The residual rate's medians per model at the two initial spins (runs[(model, floor)]),
+    how far each model's median moves between them, and the models compared on the pooled
+    runs: bootstrap 90 % intervals of each pooled median and of rigid / full - 1, the 90 %
+    range of that ratio between two draws of n runs from one model's pool (what the same
+    model gives against itself), and P(rigid < full) over all pairs of runs."""
+    rng = np.random.default_rng(0)
+    key = 'residual_rate_deg_s'
+    rate = {k: np.array([r[key] for r in rows]) for k, rows in runs.items()}
+    n = len(rate[('full', False)])
+    out = {}
+    pooled = {}
+    for model in MODELS:
+        at, floor = np.median(rate[(model, False)]), np.median(rate[(model, True)])
+        pooled[model] = np.concatenate([rate[(model, False)], rate[(model, True)]])
+        boots = np.median(rng.choice(pooled[model], (RESAMPLES, pooled[model].size)), axis=1)
+        same = (np.median(rng.choice(pooled[model], (RESAMPLES, n)), axis=1)
+                / np.median(rng.choice(pooled[model], (RESAMPLES, n)), axis=1) - 1.0)
+        out[model] = {'median': float(at), 'median_at_floor_spin': float(floor),
+                      'median_shift': float(floor / at - 1.0),
+                      'detumbled': [sum(r['detumbled_s'] is not None for r in runs[(model, f)])
+                                    for f in (False, True)],
+                      'pooled_median': float(np.median(pooled[model])),
+                      'pooled_median_interval': _interval(boots),
+                      'same_model_ratio_range': _interval(same)}
+    full = np.median(rng.choice(pooled['full'], (RESAMPLES, pooled['full'].size)), axis=1)
+    rigid = np.median(rng.choice(pooled['rigid'], (RESAMPLES, pooled['rigid'].size)), axis=1)
+    out['pooled_ratio'] = float(np.median(pooled['rigid']) / np.median(pooled['full']) - 1.0)
+    out['pooled_ratio_interval'] = _interval(rigid / full - 1.0)
+    below = (pooled['rigid'][:, None] < pooled['full'][None, :]).mean()
+    ties = (pooled['rigid'][:, None] == pooled['full'][None, :]).mean()
+    out['p_rigid_below_full'] = float(below + 0.5 * ties)
+    return out
+
+
 def accuracy(args) -> dict:
     """Both models over the seeds of every case."""
+    floor = [f'target.spin_rate_deg_s={args.floor_spin_deg_s}'] if args.floor_spin_deg_s else []
     jobs = []
     for case in args.cases:
         seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
         jobs += [(seed, CASES[case] + (args.set if model == 'rigid' else []), model,
                   args.duration, 1) for seed in seeds for model in MODELS]
+        if case == 'base' and floor:
+            jobs += [(seed, floor + (args.set if model == 'rigid' else []), model,
+                      args.duration, 1) for seed in seeds for model in MODELS]
     cache = json.loads(args.full_cache.read_text()) if args.full_cache.exists() else []
     known = {(r['seed'], tuple(r['overrides']), r['duration_s']): r for r in cache}
     reused = [known[(j[0], tuple(j[1]), j[3])] for j in jobs
@@ -208,6 +257,16 @@ def accuracy(args) -> dict:
         cases[case] = {'checks': _checks(pairs),
                        'runs': [{k: v for k, v in r.items() if k != 'rate_series'}
                                 for p in pairs for r in p]}
+        if case == 'base' and floor:
+            at_floor = {m: [by[(s, tuple(floor + (args.set if m == 'rigid' else [])), m)]
+                            for s in seeds] for m in MODELS}
+            cases[case]['chaos_floor'] = _chaos_floor(
+                {**{(m, False): [p[i] for p in pairs] for i, m in enumerate(MODELS)},
+                 **{(m, True): at_floor[m] for m in MODELS}})
+            cases[case]['runs_at_floor_spin'] = [
+                {k: v for k, v in r.items() if k != 'rate_series'}
+                for m in MODELS for r in at_floor[m]]
+            print('chaos floor', json.dumps(cases[case]['chaos_floor']), flush=True)
         print(case, json.dumps(cases[case]['checks'], default=str), flush=True)
     return {'duration_s': args.duration, 'cases': cases, 'rigid_overrides': args.set,
             'settings': {k: load_config(MISSION, args.set).towing.__dict__[k] for k in (
@@ -230,6 +289,9 @@ def main() -> None:
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='a config override of the rigid runs (the towing.sleep_* and wake_* '
                    'settings measured)')
+    p.add_argument('--floor-spin-deg-s', type=float, default=None,
+                   help='accuracy: also fly the base case at this initial spin (15.000001: the '
+                   'chaos floor) and compare the models on the pooled runs')
     p.add_argument('--out', type=Path)
     p.add_argument('--full-cache', type=Path, default=Path('/tmp/tethernet_towing_full.json'),
                    help='the full model\'s runs, kept and reused (they do not depend on the '

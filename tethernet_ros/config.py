@@ -247,9 +247,14 @@ class TowingConfig:
                                   'below this x the hold')
     sleep_hold_s: float = spec(0.5, 0.01, 600.0, 'rigid: the hold (s): the net is judged at '
                                'record instants this far apart')
+    sleep_tension_margin: float = spec(0.0, 0.0, 0.99, 'rigid: the net falls asleep only '
+                                       'while the tether\'s tension is below the largest it '
+                                       'carried awake since the line closed by this fraction '
+                                       '(0: at any tension)')
     wake_tension_fraction: float = spec(0.25, 0.0, 100.0, 'rigid: wake when the tether\'s '
-                                        'tension exceeds the largest of the hold by this '
-                                        'fraction plus wake_tension_n')
+                                        'tension exceeds the largest it carried awake since '
+                                        'the line closed by this fraction plus '
+                                        'wake_tension_n')
     wake_tension_n: float = spec(2.0, 0.0, 1e5, 'rigid: the absolute part of that tolerance; '
                                  'also the tension below which the pull\'s direction is not '
                                  'judged')

@@ -230,6 +230,7 @@ class NetSleep:
     def __init__(self, towing):
         self.speed_mps = towing.sleep_speed_mps
         self.hold_s = towing.sleep_hold_s
+        self.tension_margin = towing.sleep_tension_margin
         self.tension_fraction = towing.wake_tension_fraction
         self.tension_n = towing.wake_tension_n
         self.cos_angle = math.cos(math.radians(towing.wake_angle_deg))
@@ -275,12 +276,14 @@ class NetSleep:
         True when the net may fall asleep now: a hold has passed since the last judged
         instant, over which the nodes' median displacement on the body, per second, stayed
         below sleep_speed_mps (a mean over the hold: the instants' speeds jitter with the
-        contact impulses), the net touching the body within it."""
+        contact impulses), the net touching the body within it, and the tension now below
+        the largest carried awake by sleep_tension_margin."""
         self.proof_n = max(self.proof_n, tension_n)
         if not self.judging(time_s):
             return False
         last, self._judged = self._judged, (time_s, nodes_body.copy())
-        if last is None or not touching:
+        if (last is None or not touching
+                or tension_n > (1.0 - self.tension_margin) * self.proof_n):
             return False
         moved = np.sqrt(np.median(np.einsum('ij,ij->i', nodes_body - last[1],
                                             nodes_body - last[1])))
