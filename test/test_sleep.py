@@ -7,7 +7,7 @@ import pytest
 
 from tethernet_ros.capture.run import CaptureRun
 from tethernet_ros.config import load_config
-from tethernet_ros.physics.sleep import merge, quaternion_of, split
+from tethernet_ros.physics.sleep import NetSleep, merge, quaternion_of, split
 from tethernet_ros.physics.target import (
     STATE_SIZE,
     T_MASS,
@@ -232,3 +232,20 @@ def test_a_tension_step_wakes_the_net_and_it_slides_as_the_full_one():
     # over some 1e4 steps), and no node enters the body after
     assert rigid['woken_shift_m'] < 1e-9
     assert rigid['deepest_in_body_m'] == 0.0 and full['deepest_in_body_m'] == 0.0
+
+
+@pytest.mark.parametrize('margin', [0.0, 0.1])
+def test_the_net_falls_asleep_only_below_its_proven_tension_by_the_margin(margin):
+    """A quiet net touching the body, judged every hold: with sleep_tension_margin 0 it may
+    fall asleep at the largest tension it has carried; with 0.1 only once the tension has
+    fallen 10 % below that."""
+    towing = load_config(MISSION, [f'towing.sleep_tension_margin={margin}']).towing
+    sleep = NetSleep(towing)
+    nodes = np.zeros((5, 3))
+    verdicts = []
+    for k, tension_n in enumerate((10.0, 20.0, 29.0, 29.0, 27.0, 26.0, 26.0)):
+        verdicts.append(sleep.quiet(k * towing.sleep_hold_s, nodes, True, tension_n))
+    # the first instant only starts the judging; then rising, holding, falling
+    expected = ([False] + [True] * 6 if margin == 0.0
+                else [False, False, False, False, False, True, True])
+    assert verdicts == expected
