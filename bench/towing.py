@@ -16,7 +16,9 @@ then: nothing differs before the first sleep), as RMS; and the acceptance checks
 With `--floor-spin-deg-s` (15.000001: the detumble's chaos floor) the base case's seeds are
 flown by both models at that initial spin too, and `chaos_floor` says how far a model's
 16-run median moves for that change, and compares the models on the pooled runs (bootstrap
-90 % intervals of the medians and of their ratio).
+90 % intervals of the medians and of their ratio); with `--follow-floor` the follow check
+is also made of the full model against itself (`follow_floor`: its velocities scaled by
+1 + 1e-9 at the first sleep), which says how deterministic those 10 s are.
 Two processes at most (the machine has two cores).
 """
 from __future__ import annotations
@@ -101,6 +103,41 @@ def fly(job: tuple[int, list[str], str, float, int]) -> dict:
         'sim_s': sim, 'asleep_every_10_s': asleep_at,
         'rate_series': [np.asarray(run._rate_t).tolist(), np.asarray(run._rate).tolist()],
     }
+
+
+def fly_branch(job: tuple[int, list[str], float, float]) -> list[float]:
+    """The full model's target rate (deg/s) at the record instants of [at_s, at_s + FOLLOW_S]
+    of one mission (seed, overrides), every velocity scaled by 1 + scale at at_s."""
+    seed, overrides, at_s, scale = job
+    cfg = load_config(MISSION, [*overrides, 'towing.net_model=full',
+                                f'solver.duration_s={at_s + FOLLOW_S + 0.5}'])
+    run = CaptureRun(cfg, seed=seed)
+    run.launch()
+    while run.solver.time_s < at_s - 1e-9:
+        run.advance(run.stride)
+    run.solver.v[:] *= 1.0 + scale
+    while not run.finished:
+        run.advance(run.stride)
+    t, rate = np.asarray(run._rate_t), np.asarray(run._rate)
+    return rate[(t >= at_s) & (t <= at_s + FOLLOW_S)].tolist()
+
+
+def _follow_floor(rigid: list[dict], workers: int) -> list[dict]:
+    """Per run with a first sleep: the full model against itself over the FOLLOW_S after
+    that instant, one branch's velocities scaled by 1 + 1e-9 there (what the follow check
+    would give for no model error at all), beside the rigid run's follow RMS."""
+    slept = [r for r in rigid if r['first_sleep_s'] is not None]
+    jobs = [(r['seed'], r['overrides'], r['first_sleep_s'], scale)
+            for r in slept for scale in (0.0, 1e-9)]
+    with get_context('spawn').Pool(workers) as pool:
+        rates = pool.map(fly_branch, jobs)
+    out = []
+    for k, r in enumerate(slept):
+        a, b = (np.asarray(v) for v in rates[2 * k:2 * k + 2])
+        n = min(a.size, b.size)
+        out.append({'seed': r['seed'], 'first_sleep_s': r['first_sleep_s'],
+                    'full_against_full_rms_deg_s': float(np.sqrt(np.mean((a[:n] - b[:n]) ** 2)))})
+    return out
 
 
 def truss_only_ns() -> float:
@@ -267,6 +304,9 @@ def accuracy(args) -> dict:
                 {k: v for k, v in r.items() if k != 'rate_series'}
                 for m in MODELS for r in at_floor[m]]
             print('chaos floor', json.dumps(cases[case]['chaos_floor']), flush=True)
+        if case == 'base' and args.follow_floor:
+            cases[case]['follow_floor'] = _follow_floor([p[1] for p in pairs], args.workers)
+            print('follow floor', json.dumps(cases[case]['follow_floor']), flush=True)
         print(case, json.dumps(cases[case]['checks'], default=str), flush=True)
     return {'duration_s': args.duration, 'cases': cases, 'rigid_overrides': args.set,
             'settings': {k: load_config(MISSION, args.set).towing.__dict__[k] for k in (
@@ -292,6 +332,9 @@ def main() -> None:
     p.add_argument('--floor-spin-deg-s', type=float, default=None,
                    help='accuracy: also fly the base case at this initial spin (15.000001: the '
                    'chaos floor) and compare the models on the pooled runs')
+    p.add_argument('--follow-floor', action='store_true',
+                   help='accuracy: the follow check of the full model against itself (its '
+                   'velocities scaled by 1 + 1e-9 at the first sleep), per base seed')
     p.add_argument('--out', type=Path)
     p.add_argument('--full-cache', type=Path, default=Path('/tmp/tethernet_towing_full.json'),
                    help='the full model\'s runs, kept and reused (they do not depend on the '
