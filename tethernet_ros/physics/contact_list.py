@@ -272,7 +272,7 @@ def add_unfolded(net, state, contact):
 
 @njit(cache=True, boundscheck=False)
 def needs_rebuild(net, state, contact, dt):
-    """Whether the candidate list holds every contact of this step (see `self_contact`):
+    """Whether the candidate list holds every contact of this step (see `contact.self_contact`):
     LIST_HOLDS, LIST_REBUILD (it may miss one), or LIST_GROWS (it would hold, but elements
     have unfolded since it was built: `add_unfolded` takes them in).
 
