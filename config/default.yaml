@@ -121,7 +121,7 @@ tethernet_capture:
       net_model: full
       sleep_speed_mps: 0.05
       sleep_hold_s: 0.5
-      sleep_tension_margin: 0.0
+      sleep_tension_margin: 0.1
       wake_tension_fraction: 0.25
       wake_tension_n: 2.0
       wake_angle_deg: 45.0

@@ -247,7 +247,7 @@ class TowingConfig:
                                   'below this x the hold')
     sleep_hold_s: float = spec(0.5, 0.01, 600.0, 'rigid: the hold (s): the net is judged at '
                                'record instants this far apart')
-    sleep_tension_margin: float = spec(0.0, 0.0, 0.99, 'rigid: the net falls asleep only '
+    sleep_tension_margin: float = spec(0.1, 0.0, 0.99, 'rigid: the net falls asleep only '
                                        'while the tether\'s tension is below the largest it '
                                        'carried awake since the line closed by this fraction '
                                        '(0: at any tension)')
