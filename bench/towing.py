@@ -107,7 +107,7 @@ def fly(job: tuple[int, list[str], str, float, int]) -> dict:
 
 def fly_branch(job: tuple[int, list[str], float, float]) -> list[float]:
     """The full model's target rate (deg/s) at the record instants of [at_s, at_s + FOLLOW_S]
-    of one mission (seed, overrides), every velocity scaled by 1 + scale at at_s."""
+    of one mission (seed, overrides), every net node's velocity scaled by 1 + scale at at_s."""
     seed, overrides, at_s, scale = job
     cfg = load_config(MISSION, [*overrides, 'towing.net_model=full',
                                 f'solver.duration_s={at_s + FOLLOW_S + 0.5}'])
@@ -124,8 +124,8 @@ def fly_branch(job: tuple[int, list[str], float, float]) -> list[float]:
 
 def _follow_floor(rigid: list[dict], workers: int) -> list[dict]:
     """Per run with a first sleep: the full model against itself over the FOLLOW_S after
-    that instant, one branch's velocities scaled by 1 + 1e-9 there (what the follow check
-    would give for no model error at all), beside the rigid run's follow RMS."""
+    that instant, one branch's node velocities scaled by 1 + 1e-9 there: what the follow
+    check gives for no model error at all."""
     slept = [r for r in rigid if r['first_sleep_s'] is not None]
     jobs = [(r['seed'], r['overrides'], r['first_sleep_s'], scale)
             for r in slept for scale in (0.0, 1e-9)]
@@ -310,7 +310,8 @@ def accuracy(args) -> dict:
         print(case, json.dumps(cases[case]['checks'], default=str), flush=True)
     return {'duration_s': args.duration, 'cases': cases, 'rigid_overrides': args.set,
             'settings': {k: load_config(MISSION, args.set).towing.__dict__[k] for k in (
-                'sleep_speed_mps', 'sleep_hold_s', 'wake_tension_fraction', 'wake_tension_n',
+                'sleep_speed_mps', 'sleep_hold_s', 'sleep_tension_margin',
+                'wake_tension_fraction', 'wake_tension_n',
                 'wake_angle_deg')}}
 
 
