@@ -96,10 +96,12 @@ def test_lockstep_takes_delivered_commands_through_rclpy_take_message(node):
 
 
 # the net asleep at every record instant the line has closed with it on the body: towing.*
-# at their limits (sleep_speed_mps 10, the largest allowed; hold 0.01 s, the least), seed 0
-# falls asleep at 5.67 s and the tension wakes it twice by 6.3 s (measured in-process)
+# at their limits (sleep_speed_mps 10, the largest allowed; hold 0.01 s and margin 0, the
+# least), seed 0 falls asleep at 5.67 s and the tension wakes it twice by 6.3 s (measured
+# in-process)
 RESTLESS = {'towing.net_model': 'rigid', 'towing.sleep_speed_mps': 10.0,
-            'towing.sleep_hold_s': 0.01, 'detumble.enabled': False, 'solver.duration_s': 7.5}
+            'towing.sleep_hold_s': 0.01, 'towing.sleep_tension_margin': 0.0,
+            'detumble.enabled': False, 'solver.duration_s': 7.5}
 
 
 def _turns(cfg: Config) -> tuple[set[int], set[int]]:

@@ -571,10 +571,11 @@ def test_a_simulated_bag_slows_the_markers_while_the_net_is_asleep(tmp_path):
     every 10th asleep (10 Hz) and at the turns; its ~/metrics carry net_asleep and the
     share."""
     bag = tmp_path / 'run'
-    # towing.* at their limits (sleep_speed_mps 10, hold 0.01 s): seed 0 falls asleep at
+    # towing.* at their limits (sleep_speed_mps 10, hold 0.01 s, margin 0): seed 0 falls asleep at
     # 5.67 s and the tension wakes it twice by 6.3 s (measured in-process)
     sets = ('solver.duration_s=7.5', 'towing.net_model=rigid', 'towing.sleep_speed_mps=10',
-            'towing.sleep_hold_s=0.01', 'detumble.enabled=false')
+            'towing.sleep_hold_s=0.01', 'towing.sleep_tension_margin=0',
+            'detumble.enabled=false')
     proc = _cli('simulate', '--mcap', str(bag), '--json', *(a for v in sets for a in ('--set', v)))
     assert proc.returncode == 0, proc.stderr
     outcome = json.loads(proc.stdout)['outcome']
