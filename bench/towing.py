@@ -244,11 +244,12 @@ def _chaos_floor(runs: dict[tuple[str, bool], list[dict]]) -> dict:
     rate = {k: np.array([r[key] for r in rows]) for k, rows in runs.items()}
     n = len(rate[('full', False)])
     out = {}
-    pooled = {}
+    pooled, boots = {}, {}
     for model in MODELS:
         at, floor = np.median(rate[(model, False)]), np.median(rate[(model, True)])
         pooled[model] = np.concatenate([rate[(model, False)], rate[(model, True)]])
-        boots = np.median(rng.choice(pooled[model], (RESAMPLES, pooled[model].size)), axis=1)
+        boots[model] = np.median(rng.choice(pooled[model], (RESAMPLES, pooled[model].size)),
+                                 axis=1)
         same = (np.median(rng.choice(pooled[model], (RESAMPLES, n)), axis=1)
                 / np.median(rng.choice(pooled[model], (RESAMPLES, n)), axis=1) - 1.0)
         out[model] = {'median': float(at), 'median_at_floor_spin': float(floor),
@@ -256,12 +257,10 @@ def _chaos_floor(runs: dict[tuple[str, bool], list[dict]]) -> dict:
                       'detumbled': [sum(r['detumbled_s'] is not None for r in runs[(model, f)])
                                     for f in (False, True)],
                       'pooled_median': float(np.median(pooled[model])),
-                      'pooled_median_interval': _interval(boots),
+                      'pooled_median_interval': _interval(boots[model]),
                       'same_model_ratio_range': _interval(same)}
-    full = np.median(rng.choice(pooled['full'], (RESAMPLES, pooled['full'].size)), axis=1)
-    rigid = np.median(rng.choice(pooled['rigid'], (RESAMPLES, pooled['rigid'].size)), axis=1)
     out['pooled_ratio'] = float(np.median(pooled['rigid']) / np.median(pooled['full']) - 1.0)
-    out['pooled_ratio_interval'] = _interval(rigid / full - 1.0)
+    out['pooled_ratio_interval'] = _interval(boots['rigid'] / boots['full'] - 1.0)
     below = (pooled['rigid'][:, None] < pooled['full'][None, :]).mean()
     ties = (pooled['rigid'][:, None] == pooled['full'][None, :]).mean()
     out['p_rigid_below_full'] = float(below + 0.5 * ties)
