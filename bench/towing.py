@@ -270,14 +270,21 @@ def _chaos_floor(runs: dict[tuple[str, bool], list[dict]]) -> dict:
 def accuracy(args) -> dict:
     """Both models over the seeds of every case."""
     floor = [f'target.spin_rate_deg_s={args.floor_spin_deg_s}'] if args.floor_spin_deg_s else []
-    jobs = []
-    for case in args.cases:
-        seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
-        jobs += [(seed, CASES[case] + (args.set if model == 'rigid' else []), model,
-                  args.duration, 1) for seed in seeds for model in MODELS]
-        if case == 'base' and floor:
-            jobs += [(seed, floor + (args.set if model == 'rigid' else []), model,
-                      args.duration, 1) for seed in seeds for model in MODELS]
+
+    def overrides(case_overrides: list[str], model: str) -> list[str]:
+        """A run's overrides: the case's, and --set for the rigid model."""
+        return case_overrides + (args.set if model == 'rigid' else [])
+
+    def variants(case: str) -> list[list[str]]:
+        """The case's overrides, and the floor spin's for the base case."""
+        return [CASES[case]] + ([floor] if case == 'base' and floor else [])
+
+    def seeds_of(case: str) -> list[int]:
+        return args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
+
+    jobs = [(seed, overrides(variant, model), model, args.duration, 1)
+            for case in args.cases for variant in variants(case)
+            for seed in seeds_of(case) for model in MODELS]
     cache = json.loads(args.full_cache.read_text()) if args.full_cache.exists() else []
     known = {(r['seed'], tuple(r['overrides']), r['duration_s']): r for r in cache}
     reused = [known[(j[0], tuple(j[1]), j[3])] for j in jobs
@@ -285,23 +292,23 @@ def accuracy(args) -> dict:
     jobs = [j for j in jobs if j[2] == 'rigid' or (j[0], tuple(j[1]), j[3]) not in known]
     rows = _pool_map(jobs, args.workers, args.full_cache, cache) + reused
     by = {(r['seed'], tuple(r['overrides']), r['model']): r for r in rows}
+
+    def runs(case: str, variant: list[str], model: str) -> list[dict]:
+        return [by[(s, tuple(overrides(variant, model)), model)] for s in seeds_of(case)]
+
     cases = {}
     for case in args.cases:
-        seeds = args.seeds if case == 'base' else args.seeds[:args.robust_seeds]
-        pairs = [(by[(s, tuple(CASES[case]), 'full')],
-                  by[(s, tuple(CASES[case] + args.set), 'rigid')]) for s in seeds]
+        pairs = list(zip(*(runs(case, CASES[case], m) for m in MODELS)))
         cases[case] = {'checks': _checks(pairs),
                        'runs': [{k: v for k, v in r.items() if k != 'rate_series'}
                                 for p in pairs for r in p]}
         if case == 'base' and floor:
-            at_floor = {m: [by[(s, tuple(floor + (args.set if m == 'rigid' else [])), m)]
-                            for s in seeds] for m in MODELS}
-            cases[case]['chaos_floor'] = _chaos_floor(
-                {**{(m, False): [p[i] for p in pairs] for i, m in enumerate(MODELS)},
-                 **{(m, True): at_floor[m] for m in MODELS}})
+            at = {(m, at_floor): runs(case, floor if at_floor else CASES[case], m)
+                  for m in MODELS for at_floor in (False, True)}
+            cases[case]['chaos_floor'] = _chaos_floor(at)
             cases[case]['runs_at_floor_spin'] = [
                 {k: v for k, v in r.items() if k != 'rate_series'}
-                for m in MODELS for r in at_floor[m]]
+                for m in MODELS for r in at[(m, True)]]
             print('chaos floor', json.dumps(cases[case]['chaos_floor']), flush=True)
         if case == 'base' and args.follow_floor:
             cases[case]['follow_floor'] = _follow_floor([p[1] for p in pairs], args.workers)
