@@ -132,6 +132,7 @@ tethernet_capture:
       mean_tension_n: 15.5
       tension_swing_n: 14.0
       swing_speed_mps: 0.02
+      pair_swing_speed_mps: 0.0005
       hold_gain_per_s2: 0.01
       hold_damping_per_s: 0.15
       attitude_gain_per_s2: 0.05

@@ -216,6 +216,27 @@ def test_the_law_twists_the_pair_against_the_spin_and_pulls_on_both():
     assert flat.torque_nm[0] < cmd.torque_nm[0]
 
 
+def test_the_pair_swings_full_on_a_small_plane_libration():
+    # the body tilted 0.1 rad about the bridle pair's axis (z) and turning back at 0.01 rad/s:
+    # each bridle moves toward its spool at about 1 mm/s, second order in the libration
+    tilt, rate = 0.1, 0.01
+    bridle = np.array([[np.cos(tilt), np.sin(tilt), 1.0], [np.cos(tilt), np.sin(tilt), -1.0]])
+    pair = Pair(np.array([[21.0, 0.0, 0.75], [21.0, 0.0, -0.75]]), bridle)
+    s = _sense([0.0, 0.0, -rate], bridle.mean(axis=0), pair.spool_m.mean(axis=0))
+    speed = swings(s, pair)
+    assert speed == pytest.approx([1e-3, 1e-3], rel=0.1)
+    cfg = _cfg('tether.attachments=2')
+    d = cfg.detumble
+    cmd = two_point_command(cfg, s, pair, 20.0)
+    # toward their spools: both winches at the low end of their full swing
+    assert cmd.winch_tension_n == pytest.approx(0.5 * (d.mean_tension_n - d.tension_swing_n))
+    assert cmd.winch2_tension_n == pytest.approx(cmd.winch_tension_n)
+    # the control: at the single law's swing speed the same libration gets a twentieth of it
+    slow = two_point_command(_cfg('tether.attachments=2', 'detumble.pair_swing_speed_mps=0.02'),
+                             s, pair, 20.0)
+    assert slow.winch_tension_n > 0.5 * d.mean_tension_n - 0.1 * d.tension_swing_n
+
+
 def test_the_second_setpoint_is_saturated_and_routed_to_its_own_winch():
     limits = control_limits(Config())
     cmd, clipped = saturate(Command(np.zeros(3), np.zeros(3), 5.0, 1e6), limits)

@@ -282,6 +282,9 @@ class DetumbleConfig:
                                   'the body swings the bridle toward / away from the chaser')
     swing_speed_mps: float = spec(0.02, 1e-4, 10.0, 'bridle speed along the line at which the '
                                   'swing is full (below it: proportional)')
+    pair_swing_speed_mps: float = spec(0.0005, 1e-5, 10.0, 'two attachments: each bridle\'s '
+                                       'speed along its line at which its winch\'s swing is '
+                                       'full (below it: proportional)')
     hold_gain_per_s2: float = spec(0.01, 0.0, 10.0, 'PD stiffness of the chaser\'s position: '
                                    'separation along the line, offset along the target\'s '
                                    'angular momentum across it')

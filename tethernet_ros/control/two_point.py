@@ -10,11 +10,16 @@ angle (about u) from the bridle pair b_1 - b_2 to the spool pair c_1 - c_2, |b| 
 half spacings (a bifilar suspension). Three parts:
 
 - Winches: each tether the single law's swing on its own s_i, about half its mean with half
-  its swing, T_i = (T_0 - dT clip(s_i / s_ref, -1, 1)) / 2: the pair pulls as the single
+  its swing, T_i = (T_0 - dT clip(s_i / s_pair, -1, 1)) / 2: the pair pulls as the single
   tether does (so its thrust along the line holds the separation unchanged), high where the
   rotation moves a bridle away from its spool (the winch pays out under load), low where
   toward; with the lines twisted the two pull differently when the body swings about
-  b_1 - b_2's normal, and together against the rotation about the line.
+  b_1 - b_2's normal, and together against the rotation about the line. s_pair
+  (`detumble.pair_swing_speed_mps`) is small, so the swing is full down to a small
+  libration: what the pair leaves is the body swinging about b_1 - b_2 (a plane libration,
+  the other axes held), whose s_i is second order in its amplitude (|r| theta theta'), so a
+  proportional swing's power falls as the amplitude's fourth power and the libration stalls;
+  a full swing takes out a fixed share of its energy each period.
 - Roll: the chaser turns about the line to hold psi = -90 deg clip(omega_u / OMEGA_REF) (the
   pair untwisted at no rotation about the line): then both bridles move away from their
   spools while the body turns about the line, and the winches take that rotation out
@@ -74,7 +79,7 @@ def two_point_command(cfg: Config, s: Sense, pair: Pair, separation_ref_m: float
     not saturated)."""
     d = cfg.detumble
     base = detumble_command(cfg, s, separation_ref_m)
-    swing = np.clip(swings(s, pair) / d.swing_speed_mps, -1.0, 1.0)
+    swing = np.clip(swings(s, pair) / d.pair_swing_speed_mps, -1.0, 1.0)
     setpoints = 0.5 * (d.mean_tension_n - d.tension_swing_n * swing)
     span = s.spool_m - s.bridle_m
     u = span / max(float(np.linalg.norm(span)), 1e-12)
