@@ -13,7 +13,7 @@ processes (the machine is shared), run under `nice`.
     .venv/bin/python bench/detumble.py --cases base --seeds 0 1 --duration 60 --set k=v
     nice -n 5 .venv/bin/python bench/detumble.py --attachments 2 --seeds 0 1 2 3   # two tethers
     .venv/bin/python bench/detumble.py --markdown bench/results/detumble_robustness.json \
-        bench/results/detumble_two_point_robustness.json   # the table from results, no runs
+        bench/results/detumble_two_point_full_robustness.json   # the table from results, no runs
 
 --markdown prints one Markdown table from result files: a row per case and rig (the files'
 overrides, tether.attachments apart, name the rig), each seed counted once.
