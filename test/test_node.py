@@ -107,8 +107,9 @@ def test_launch_clock_pause_resume_reset(session):
     # reply can overtake them), the clock repeats one time
     held = _t(clock.wait_for(lambda m: len(m) >= 2 and _t(m[-1]) == _t(m[-2]) and m[-1]))
     n = len(clock.messages)
-    time.sleep(0.5)  # a measurement window, not synchronisation
-    assert len(clock.messages) > n and all(_t(m) == held for m in clock.messages[n:])
+    # the next five ticks (awaited, however slowly a loaded machine sends them) all hold it
+    ticks = clock.wait_for(lambda m: m[n:n + 5] if len(m) >= n + 5 else None)
+    assert all(_t(m) == held for m in ticks)
     assert session.pause(False).success
     clock.wait_for(lambda m: _t(m[-1]) > held + 0.1)
     # reset: back to idle at t = 0
