@@ -61,7 +61,7 @@ def one(job: tuple[str, list[str], int, float]) -> dict:
     while not run.finished and run.state != 'diverged':
         run.advance(100 * run.stride)
     out = run.outcome()
-    t, rate = np.array(run._rate_t), np.array(run._rate)
+    t, rate = run.rate_series()
     window = (t >= 50.0) & (t <= 60.0)
     return {'case': case, 'seed': seed, 'state': run.state, 'result': out['result'],
             'wing_strike': out['wing_strike'],

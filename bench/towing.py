@@ -101,7 +101,7 @@ def fly(job: tuple[int, list[str], str, float, int]) -> dict:
         'wall_s': total, 'real_time_factor': s.time_s / total,
         'wall_per_sim_s': {p: wall[p] / sim[p] if sim[p] else None for p in PHASES},
         'sim_s': sim, 'asleep_every_10_s': asleep_at,
-        'rate_series': [np.asarray(run._rate_t).tolist(), np.asarray(run._rate).tolist()],
+        'rate_series': [v.tolist() for v in run.rate_series()],
     }
 
 
@@ -118,7 +118,7 @@ def fly_branch(job: tuple[int, list[str], float, float]) -> list[float]:
     run.solver.v[:] *= 1.0 + scale
     while not run.finished:
         run.advance(run.stride)
-    t, rate = np.asarray(run._rate_t), np.asarray(run._rate)
+    t, rate = run.rate_series()
     return rate[(t >= at_s) & (t <= at_s + FOLLOW_S)].tolist()
 
 

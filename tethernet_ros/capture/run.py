@@ -401,6 +401,11 @@ class CaptureRun:
             return CAPTURED
         return CONTACT if self.solver.events[E_FIRST_CONTACT] >= 0 else DEPLOYING
 
+    def rate_series(self) -> tuple[np.ndarray, np.ndarray]:
+        """The record instants so far (s) and the target's spin rate at each (deg/s), copied
+        (a view would hold the growing buffers)."""
+        return np.array(self._rate_t), np.array(self._rate)
+
     def outcome(self) -> dict | None:
         """The capture outcome so far (None without a target): the `outcome` of
         `tethernet simulate --json`."""

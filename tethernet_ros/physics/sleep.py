@@ -221,12 +221,11 @@ class NetSleep:
     Judged by the caller at record instants (`quiet`, `wake_cause`), from the line's closing
     on: asleep once the nodes' median displacement on the target over towing.sleep_hold_s is
     below towing.sleep_speed_mps x that hold, the net touching the body within it and the
-    tension below the largest it carried awake by towing.sleep_tension_margin; awake
-    again when the tether's tension exceeds the largest it carried awake since the line closed
-    by towing.wake_tension_fraction
-    plus towing.wake_tension_n, when the pull's direction in the body's frame turns more than
-    towing.wake_angle_deg from its direction at sleep (judged above wake_tension_n), or on
-    `wake()`."""
+    tension below the largest it carried awake by towing.sleep_tension_margin; awake again
+    when the tether's tension exceeds the largest it carried awake since the line closed by
+    towing.wake_tension_fraction plus towing.wake_tension_n, when the pull's direction in the
+    body's frame turns more than towing.wake_angle_deg from its direction at sleep (judged
+    above wake_tension_n), or on `wake()`."""
 
     def __init__(self, towing):
         self.speed_mps = towing.sleep_speed_mps
