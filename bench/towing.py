@@ -7,8 +7,10 @@ rigid) against every node integrated (full, the reference); docs/benchmarks.md.
 
 `speed` (bench/results/towing.json): per model and subdivisions, the default mission's wall time
 per simulated second by phase (until the line closed, towing awake, towing asleep), the real-time
-factor, the share of the run asleep over time (every 10 s), the wakes by cause; beside them the
-truss-only step of the same process (ns per element-step, the paper's deployment).
+factor, the share of the run asleep over time (every 10 s), the wakes by cause; then the same
+mission through `simulate_run`, as `tethernet simulate` runs it (each record instant's frame
+recorded: `simulate_real_time_factor`, the issue's figure); beside them the truss-only step of
+the same process (ns per element-step, the paper's deployment).
 `accuracy` (bench/results/towing_accuracy.json): per case and seed both models' result, residual
 rate, detumbled time, peak tether tension, closest approach; the target's rate over the 10 s
 after the net first fell asleep against the full model's (both runs are the same run until
@@ -39,6 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / 'bench'))
 from tethernet_ros.capture.run import CaptureRun  # noqa: E402
+from tethernet_ros.capture.simulation import simulate_run  # noqa: E402
 from tethernet_ros.config import load_config  # noqa: E402
 from tethernet_ros.physics import kernels  # noqa: E402
 
@@ -163,8 +166,17 @@ def _pool_map(jobs: list, workers: int, cache: Path, cached: list[dict]) -> list
         return out
 
 
+def fly_simulate(model: str, duration_s: float, subdivisions: int) -> float:
+    """Wall time (s) of seed 0's mission through `simulate_run`, what `tethernet simulate`
+    runs (every record instant's frame recorded and summarised, the last one kept)."""
+    cfg = load_config(MISSION, [f'towing.net_model={model}', f'solver.duration_s={duration_s}',
+                                f'net.subdivisions={subdivisions}'])
+    return simulate_run(CaptureRun(cfg, seed=0), keep=0).wall_s
+
+
 def speed(args) -> dict:
-    """Medians of `repeats` runs of seed 0 per model and subdivisions."""
+    """Medians of `repeats` runs of seed 0 per model and subdivisions, by phase (`fly`) and
+    as `tethernet simulate` runs them (`fly_simulate`)."""
     rows = []
     for sub in args.subdivisions:
         for model in args.models:
@@ -173,8 +185,13 @@ def speed(args) -> dict:
             median = runs[len(runs) // 2]
             median.pop('rate_series')
             median['wall_s_all'] = [r['wall_s'] for r in runs]
+            simulated = sorted(fly_simulate(model, args.duration, sub)
+                               for _ in range(args.repeats))
+            median['simulate_wall_s_all'] = simulated
+            median['simulate_real_time_factor'] = args.duration / simulated[len(simulated) // 2]
             rows.append(median)
-            print(f"{model} sub {sub}: {median['real_time_factor']:.2f}x real time, asleep "
+            print(f"{model} sub {sub}: {median['real_time_factor']:.2f}x real time "
+                  f"({median['simulate_real_time_factor']:.2f}x through simulate), asleep "
                   f"{median['net_asleep_share']:.2f}", flush=True)
     return {'truss_only_ns_per_element_step': truss_only_ns(), 'duration_s': args.duration,
             'rows': rows, 'machine': platform.processor() or platform.machine()}
