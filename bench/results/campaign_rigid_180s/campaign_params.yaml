@@ -112,6 +112,7 @@ tethernet_capture:
       net_model: rigid
       sleep_speed_mps: 0.05
       sleep_hold_s: 0.5
+      sleep_tension_margin: 0.1
       wake_tension_fraction: 0.25
       wake_tension_n: 2.0
       wake_angle_deg: 45.0
@@ -122,6 +123,7 @@ tethernet_capture:
       mean_tension_n: 15.5
       tension_swing_n: 14.0
       swing_speed_mps: 0.02
+      pair_swing_speed_mps: 0.0005
       hold_gain_per_s2: 0.01
       hold_damping_per_s: 0.15
       attitude_gain_per_s2: 0.05
