@@ -62,13 +62,17 @@ RESAMPLES = 20000  # bootstrap resamples of the chaos floor's intervals (seeded)
 MEDIAN_FRACTION, PEAK_TENSION_N, CLOSEST_M, FOLLOW_RMS_DEG_S = 0.15, 1.0, 1.0, 0.1
 
 
+def mission_config(overrides: list[str], model: str, duration_s: float, subdivisions: int):
+    """The default mission with `overrides`, the net model, duration (s) and subdivisions."""
+    return load_config(MISSION, [*overrides, f'towing.net_model={model}',
+                                 f'solver.duration_s={duration_s}',
+                                 f'net.subdivisions={subdivisions}'])
+
+
 def fly(job: tuple[int, list[str], str, float, int]) -> dict:
     """One mission: seed, overrides, net model, duration (s), subdivisions."""
     seed, overrides, model, duration_s, subdivisions = job
-    cfg = load_config(MISSION, [*overrides, f'towing.net_model={model}',
-                                f'solver.duration_s={duration_s}',
-                                f'net.subdivisions={subdivisions}'])
-    run = CaptureRun(cfg, seed=seed)
+    run = CaptureRun(mission_config(overrides, model, duration_s, subdivisions), seed=seed)
     run.launch()
     s = run.solver
     wall = dict.fromkeys(PHASES, 0.0)
@@ -169,8 +173,7 @@ def _pool_map(jobs: list, workers: int, cache: Path, cached: list[dict]) -> list
 def fly_simulate(model: str, duration_s: float, subdivisions: int) -> float:
     """Wall time (s) of seed 0's mission through `simulate_run`, what `tethernet simulate`
     runs (every record instant's frame recorded and summarised, the last one kept)."""
-    cfg = load_config(MISSION, [f'towing.net_model={model}', f'solver.duration_s={duration_s}',
-                                f'net.subdivisions={subdivisions}'])
+    cfg = mission_config([], model, duration_s, subdivisions)
     return simulate_run(CaptureRun(cfg, seed=0), keep=0).wall_s
 
 
