@@ -133,6 +133,9 @@ tethernet_capture:
       wake_tension_fraction: 0.25
       wake_tension_n: 2.0
       wake_angle_deg: 45.0
+      bridle_wander_m: 0.0
+      bridle_wander_period_s: 51.7
+      bridle_wander_damping: 0.05
     detumble:
       enabled: true
       done_rate_deg_s: 0.0

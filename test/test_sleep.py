@@ -240,7 +240,7 @@ def test_the_net_falls_asleep_only_below_its_proven_tension_by_the_margin(margin
     fall asleep at the largest tension it has carried; with 0.1 only once the tension has
     fallen 10 % below that."""
     towing = load_config(MISSION, [f'towing.sleep_tension_margin={margin}']).towing
-    sleep = NetSleep(towing)
+    sleep = NetSleep(towing, 0)
     nodes = np.zeros((5, 3))
     verdicts = []
     for k, tension_n in enumerate((10.0, 20.0, 29.0, 29.0, 27.0, 26.0, 26.0)):
@@ -249,3 +249,41 @@ def test_the_net_falls_asleep_only_below_its_proven_tension_by_the_margin(margin
     expected = ([False] + [True] * 6 if margin == 0.0
                 else [False, False, False, False, False, True, True])
     assert verdicts == expected
+
+
+def _asleep_run(overrides, chunk=None, until_s=32.0):
+    """The default mission, rigid, seed 0, stepped to `until_s` by record intervals (or by
+    `chunk` steps); the bridle point the tether pulls at (composite frame) at the first sleep
+    and at the end, the pull there, and the run."""
+    cfg = load_config(MISSION, ['towing.net_model=rigid', f'solver.duration_s={until_s}',
+                                *overrides])
+    run = CaptureRun(cfg, seed=0)
+    run.launch()
+    s, first = run.solver, None
+    while not run.finished:
+        run.advance(chunk or run.stride)
+        if first is None and s.asleep:
+            first = (s.time_s, s.net_sleep.composite.bridle_body.copy(), s.net_sleep.sleeps)
+    sleep = s.net_sleep
+    pull = sleep.pull_direction(s.rig.tether_end_points(s.x)[0])
+    return run, first, sleep.composite.bridle_body.copy(), pull
+
+
+def test_the_asleep_bridle_wanders_across_the_pull_the_same_whatever_the_chunks():
+    """Asleep, the point the tether pulls at wanders on the body (towing.bridle_wander_m at
+    its fitted 0.107 m, seeded by the run): centimetres over some 10 s, not along the pull;
+    it is stepped at record instants, so the run is the same, bit for bit, stepped by record
+    intervals or by 7 steps at a time; with the wander off (the default) the point stays
+    where the bridle fell asleep."""
+    on = ['towing.bridle_wander_m=0.107']
+    run, (slept_s, at_sleep, sleeps), now, pull = _asleep_run(on)
+    s = run.solver
+    assert s.asleep and s.net_sleep.sleeps == sleeps, 'seed 0 does not stay asleep'
+    assert s.time_s - slept_s > 8.0
+    moved = now - at_sleep
+    assert 0.01 < np.linalg.norm(moved) < 0.5
+    assert abs(moved @ pull) < 0.1 * np.linalg.norm(moved)  # across the pull (it turns)
+    chunked = _asleep_run(on, chunk=7)[0].solver
+    assert np.array_equal(chunked.x, s.x) and np.array_equal(chunked.tstate, s.tstate)
+    fixed, (_, at_sleep0, _), now0, _ = _asleep_run([])  # the default: no wander
+    assert fixed.solver.asleep and np.array_equal(now0, at_sleep0)

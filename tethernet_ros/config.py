@@ -261,6 +261,14 @@ class TowingConfig:
     wake_angle_deg: float = spec(45.0, 0.0, 180.0, 'rigid: wake when the pull\'s direction in '
                                  'the target\'s frame turns this far from its direction at '
                                  'sleep')
+    bridle_wander_m: float = spec(0.0, 0.0, 5.0, 'rigid: the asleep tether\'s bridle point '
+                                  'wanders on the body perpendicular to the pull, as the '
+                                  'awake net\'s does: its standard deviation per direction '
+                                  '(0: fixed on the body; the fit to the full model: 0.107)')
+    bridle_wander_period_s: float = spec(51.7, 1.0, 1e4, 'rigid: the wander\'s natural '
+                                         'period 2 pi / omega_0 (the fit)')
+    bridle_wander_damping: float = spec(0.05, 0.01, 20.0, 'rigid: the wander\'s damping '
+                                        'ratio (the fit)')
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,7 @@ class NetModel:
     perimeter_nodes: np.ndarray    # grid nodes around the edge, in order
     gravity: np.ndarray     # (3,) m/s^2
     launch_axis: np.ndarray  # (3,) unit
+    seed: int = 0            # the run's seed: the stowed jitter, the asleep bridle's wander
 
     @property
     def n_nodes(self) -> int:
@@ -230,5 +231,5 @@ def build_model(cfg: Config, seed: int, *, block_mass_kg: np.ndarray | None = No
         index_nodes={'A': grid(0, nv // 2), 'B': grid(nu - 1, nv // 2),
                      'C': grid(nu // 2, 0), 'D': grid(nu // 2, nv - 1)},
         perimeter_nodes=np.array(perimeter, dtype=np.int64), gravity=gravity,
-        launch_axis=np.array([1.0, 0.0, 0.0]),
+        launch_axis=np.array([1.0, 0.0, 0.0]), seed=seed,
     )

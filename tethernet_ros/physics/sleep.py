@@ -31,6 +31,7 @@ from tethernet_ros.physics.target import (
     target_state,
 )
 from tethernet_ros.physics.tether import pull_on_chaser, wrench_step
+from tethernet_ros.physics.wander import BridleWander
 
 
 @dataclass
@@ -225,9 +226,10 @@ class NetSleep:
     when the tether's tension exceeds the largest it carried awake since the line closed by
     towing.wake_tension_fraction plus towing.wake_tension_n, when the pull's direction in the
     body's frame turns more than towing.wake_angle_deg from its direction at sleep (judged
-    above wake_tension_n), or on `wake()`."""
+    above wake_tension_n), or on `wake()`. Asleep with one tether, the bridle point wanders
+    on the body (physics/wander.py; towing.bridle_wander_*), moved at each `wander_bridle`."""
 
-    def __init__(self, towing):
+    def __init__(self, towing, seed: int, *, wander: bool = True):
         self.speed_mps = towing.sleep_speed_mps
         self.hold_s = towing.sleep_hold_s
         self.tension_margin = towing.sleep_tension_margin
@@ -238,6 +240,11 @@ class NetSleep:
         self._judged: tuple[float, np.ndarray] | None = None  # last judged instant, nodes
         self.proof_n = 0.0  # the largest tension the awake net has carried since closing
         self.wake_above_n = math.inf
+        self.wander = BridleWander(towing.bridle_wander_m if wander else 0.0,
+                                   towing.bridle_wander_period_s, towing.bridle_wander_damping,
+                                   seed)
+        self._anchor = np.zeros(3)  # the bridle point at sleep, composite frame
+        self._wandered_s = 0.0      # the instant the wander was last stepped to
         self.pull_body = np.zeros(3)  # the pull's direction at sleep, composite frame
         self.asleep_s = 0.0        # simulated time asleep so far
         self.sleeps = 0
@@ -289,14 +296,26 @@ class NetSleep:
                                             nodes_body - last[1])))
         return moved < self.speed_mps * (time_s - last[0])
 
-    def fall_asleep(self, composite: Composite, attach_point: np.ndarray) -> None:
-        """Asleep from now on as `composite`; the load's reference is the largest
-        tension carried awake and the pull's direction now."""
+    def fall_asleep(self, composite: Composite, attach_point: np.ndarray,
+                    time_s: float) -> None:
+        """Asleep from now on (`time_s`) as `composite`; the load's reference is the largest
+        tension carried awake and the pull's direction now; the wander starts at rest."""
         self.composite = composite
+        self._anchor = composite.bridle_body.copy()
+        self.wander.restart()
+        self._wandered_s = time_s
         self.wake_above_n = self.proof_n * (1.0 + self.tension_fraction) + self.tension_n
         self.pull_body = self.pull_direction(attach_point)
         self._judged = None
         self.sleeps += 1
+
+    def wander_bridle(self, time_s: float, attach_point: np.ndarray) -> None:
+        """Asleep: step the bridle point's wander to `time_s` (a record instant), the pull
+        toward the chaser's `attach_point`."""
+        h, self._wandered_s = time_s - self._wandered_s, time_s
+        if h > 0.0 and self.wander.noise > 0.0:
+            offset = self.wander.step(self.pull_direction(attach_point), h)
+            self.composite.bridle_body[:] = self._anchor + offset
 
     def wake(self, cause: str) -> Composite:
         """Awake (cause in WAKE_CAUSES); returns the composite to split."""

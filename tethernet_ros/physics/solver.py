@@ -94,7 +94,7 @@ class Solver:
         self._state = NetState(self.x, self.v, np.zeros_like(self.x), self.tension, self.folded)
         self._net = self._build_net(cfg)
         self._setup_contact(cfg)
-        self.net_sleep = (NetSleep(cfg.towing)
+        self.net_sleep = (NetSleep(cfg.towing, model.seed, wander=self.rig.tether2 is None)
                           if cfg.towing.net_model == 'rigid' and self.target is not None
                           and self.rig.tether is not None and not model.gravity.any()
                           else None)
@@ -207,6 +207,8 @@ class Solver:
             cause = sleep.wake_cause(rig.tether_max_tension_n, attach)
             if cause is not None:
                 self.wake_net(cause)
+            else:
+                sleep.wander_bridle(self.time_s, attach)
             return
         nodes_body = ((self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
             self.tstate[6:10])) if sleep.judging(self.time_s) else None)  # once a hold
@@ -214,7 +216,7 @@ class Solver:
                        rig.tether_max_tension_n):
             composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
                               rig.bridle, rig.bridle2 if rig.tether2 is not None else None)
-            sleep.fall_asleep(composite, attach)
+            sleep.fall_asleep(composite, attach, self.time_s)
             self._asleep = Target(*target_state(composite.state), composite.params,
                                   np.zeros((0, N_BOX)), new_events())
             split(composite, self.x, self.v, self.tstate, self.tparams)

@@ -1,0 +1,133 @@
+"""The awake net's bridle on the body, and the fit of the asleep bridle's wander to it
+(docs/model.md section 13; towing.bridle_wander_*).
+
+The full model's default mission (180 s, subdivisions 1) for seeds outside the accuracy set
+(16-21: the accuracy checks of bench/towing.py fly 0-15), recording at every record instant
+from 5 s after the line closed the bridle's centroid in the target's frame, the pull's
+direction there and the target's rate. Over the instants where the rate lies in BAND_DEG_S
+(where the rigid net's bias builds), the structure function of the bridle's displacement
+perpendicular to the pull, D(lag) = <|db_perp|^2> / 2 per direction, and the least-squares
+fit (in log D, every lag to 64 s, the best of STARTS) of the noise-driven damped oscillator
+of physics/wander.py: D = 2 std^2 (1 - C(lag) / C(0)), C its autocovariance. The speed
+(std omega0) is well determined; the spread and the period only with the long lags, where
+D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as good).
+
+    .venv/bin/python bench/bridle_wander.py [--seeds 16 17 ...] [--workers 2] [--tracks F.npz]
+
+(--tracks: the full model's tracks kept in F, and read from it when it exists: the fit again
+without the runs, some 3 minutes on 2 cores.)
+
+Writes bench/results/bridle_wander.json: the fit (std_m, period_s, damping, the speed per
+direction std_m omega0) and the measured and fitted D.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+RESULTS = Path(__file__).resolve().parent / 'results'
+MISSION = Path(__file__).resolve().parents[1] / 'config' / 'default.yaml'
+BAND_DEG_S = (1.0, 3.0)
+SETTLE_S = 5.0  # after the line closed
+STARTS = [(s, p, z) for s in (0.05, 0.3, 1.0) for p in (30.0, 100.0, 300.0)
+          for z in (0.3, 1.5, 5.0)]  # the fit's starts: std (m), period (s), damping
+
+
+def bridle_track(seed: int) -> np.ndarray:
+    """(T, 8): time, the bridle in the target's frame (3), the pull there (3), the rate."""
+    from tethernet_ros.capture.run import CaptureRun
+    from tethernet_ros.config import load_config
+    from tethernet_ros.physics.target import rotation, spin_rate_deg_s
+    run = CaptureRun(load_config(MISSION, ['towing.net_model=full']), seed=seed)
+    run.launch()
+    s, rows = run.solver, []
+    while not run.finished:
+        run.advance(run.stride)
+        if run.closed_s is None or s.time_s < run.closed_s + SETTLE_S:
+            continue
+        spool, bridle = s.rig.tether_end_points(s.x)
+        r = rotation(np.ascontiguousarray(s.tstate[6:10]))
+        pull = (spool - bridle) / np.linalg.norm(spool - bridle)
+        rows.append([s.time_s, *((bridle - s.tstate[0:3]) @ r), *(pull @ r),
+                     spin_rate_deg_s(s.tstate, s.target.params)])
+    return np.array(rows)
+
+
+def structure(tracks: list[np.ndarray], lags: np.ndarray) -> np.ndarray:
+    """D(lag) per direction perpendicular to the pull (m^2), both ends in the band."""
+    lo, hi = BAND_DEG_S
+    out = []
+    for lag in lags:
+        parts = []
+        for a in tracks:
+            b, pull, rate = a[:, 1:4], a[:, 4:7], a[:, 7]
+            i = np.arange(len(a) - lag)
+            i = i[(rate[i] >= lo) & (rate[i] < hi) & (rate[i + lag] >= lo) & (rate[i + lag] < hi)]
+            db = b[i + lag] - b[i]
+            along = np.einsum('ij,ij->i', db, pull[i])
+            parts.append(np.einsum('ij,ij->i', db, db) - along ** 2)
+        out.append(np.concatenate(parts).mean() / 2.0)
+    return np.array(out)
+
+
+def oscillator_d(std_m: float, omega0: float, damping: float, lag_s: np.ndarray) -> np.ndarray:
+    """D(lag) = <(x(t + lag) - x(t))^2> of x'' = -w0^2 x - 2 zeta w0 x' + noise, of
+    stationary standard deviation std_m."""
+    z, w0 = damping, omega0
+    if z < 1.0:
+        wd = w0 * np.sqrt(1.0 - z * z)
+        c = np.exp(-z * w0 * lag_s) * (np.cos(wd * lag_s) + z * w0 / wd * np.sin(wd * lag_s))
+    else:
+        root = np.sqrt(max(z * z - 1.0, 1e-12))
+        r1, r2 = w0 * (z - root), w0 * (z + root)
+        c = (r2 * np.exp(-r1 * lag_s) - r1 * np.exp(-r2 * lag_s)) / (r2 - r1)
+    return 2.0 * std_m ** 2 * (1.0 - c)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument('--seeds', type=int, nargs='+', default=list(range(16, 22)))
+    p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--out', type=Path, default=RESULTS / 'bridle_wander.json')
+    p.add_argument('--tracks', type=Path)
+    args = p.parse_args()
+    if args.tracks is not None and args.tracks.exists():
+        kept = np.load(args.tracks)
+        tracks = [kept[f'seed{seed}'] for seed in args.seeds]
+    else:
+        with get_context('spawn').Pool(args.workers) as pool:
+            tracks = pool.map(bridle_track, args.seeds)
+        if args.tracks is not None:
+            np.savez(args.tracks, **{f'seed{seed}': a for seed, a in zip(args.seeds, tracks)})
+    dt = float(np.median(np.diff(tracks[0][:, 0])))
+    lo, hi = BAND_DEG_S
+    lags = np.unique(np.round(np.geomspace(1, 6000, 40)).astype(int))
+    lag_s = lags * dt
+    d = structure(tracks, lags)
+    fits = [least_squares(lambda q: np.log(oscillator_d(*np.exp(q), lag_s)) - np.log(d),
+                          np.log([std, 2 * np.pi / period, damping]))
+            for std, period, damping in STARTS]
+    res = min(fits, key=lambda r: r.cost)
+    std_m, omega0, damping = (float(v) for v in np.exp(res.x))
+    doc = {'seeds': args.seeds, 'band_deg_s': BAND_DEG_S, 'settle_s': SETTLE_S,
+           'log_residual_rms': float(np.sqrt(2 * res.cost / len(d))),
+           'fit': {'std_m': std_m, 'period_s': 2 * np.pi / omega0, 'damping': damping,
+                   'speed_mps_per_direction': std_m * omega0},
+           'lag_s': lag_s.tolist(), 'measured_rms_m': np.sqrt(d).tolist(),
+           'fitted_rms_m': np.sqrt(oscillator_d(std_m, omega0, damping, lag_s)).tolist(),
+           'instants_in_band': int(sum(((a[:, 7] >= lo) & (a[:, 7] < hi)).sum()
+                                       for a in tracks))}
+    args.out.write_text(json.dumps(doc, indent=1))
+    f = doc['fit']
+    print(f"std {f['std_m']:.3f} m per direction, period {f['period_s']:.0f} s, damping "
+          f"{f['damping']:.2f}, speed {f['speed_mps_per_direction'] * 1000:.1f} mm/s; "
+          f"wrote {args.out}")
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,54 @@
+"""The asleep bridle's wander (physics/wander.py): its statistics are the configured ones, it
+stays perpendicular to the pull, it is seeded, and off it draws nothing."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tethernet_ros.physics.wander import BridleWander
+
+STD_M, PERIOD_S, DAMPING = 0.107, 51.7, 0.05
+
+
+def _ensemble(n_runs=64, duration_s=1600.0, h=0.1):
+    """|offset|^2 and |velocity|^2 over the second half of n_runs seeded wanders (the first
+    is some 5 decay times 1 / (zeta omega0)), the pull turning slowly (as the body's rotation
+    turns it in the composite's frame)."""
+    off2, vel2, along = [], [], 0.0
+    for seed in range(n_runs):
+        w = BridleWander(STD_M, PERIOD_S, DAMPING, seed)
+        for k in range(int(duration_s / h)):
+            a = 0.01 * k * h
+            pull = np.array([math.cos(a), math.sin(a), 0.0])
+            offset = w.step(pull, h)
+            along = max(along, abs(float(offset @ pull)))
+            if k * h >= duration_s / 2:
+                off2.append(float(offset @ offset))
+                vel2.append(float(w.velocity @ w.velocity))
+    return np.mean(off2), np.mean(vel2), along
+
+
+def test_the_wander_has_the_configured_spread_and_speed():
+    off2, vel2, along = _ensemble()
+    omega0 = 2 * math.pi / PERIOD_S
+    # two directions perpendicular to the pull, each of standard deviation STD_M; the speed's
+    # std_m omega0 per direction (64 runs x 800 s, some 300 decay times: 8 % on each)
+    assert off2 == pytest.approx(2 * STD_M ** 2, rel=0.25)
+    assert vel2 == pytest.approx(2 * (STD_M * omega0) ** 2, rel=0.25)
+    assert along < 1e-12  # never along the pull: the tension does no work on the motion
+
+
+def test_the_wander_is_seeded_and_off_draws_nothing():
+    pull = np.array([0.0, 0.0, 1.0])
+    runs = []
+    for seed in (5, 5, 6):
+        w = BridleWander(STD_M, PERIOD_S, DAMPING, seed)
+        runs.append(np.array([w.step(pull, 0.01).copy() for _ in range(500)]))
+    assert np.array_equal(runs[0], runs[1]) and not np.array_equal(runs[0], runs[2])
+    assert np.abs(runs[0]).max() > 1e-4
+    off = BridleWander(0.0, PERIOD_S, DAMPING, 5)
+    assert not off.step(pull, 0.01).any()
+    assert off._rng.bit_generator.state == BridleWander(0.0, PERIOD_S, DAMPING, 5) \
+        ._rng.bit_generator.state

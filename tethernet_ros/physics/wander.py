@@ -1,0 +1,51 @@
+"""The asleep bridle's wander on the body (towing.net_model rigid; docs/model.md section 13).
+No I/O.
+
+Awake, the towed net's bridle does not stay put on the body: on the full model (seeds 16-21,
+the target's rate 1 to 3 deg/s; bench/bridle_wander.py) it moves perpendicular to the pull
+smoothly, some 13 mm/s per direction, and some 0.25 m about its mean over tens of seconds.
+Asleep, the composite's bridle point wanders so: per direction perpendicular to the pull a
+noise-driven damped oscillator,
+
+    x'' = -w0^2 x - 2 zeta w0 x' + q xi(t),   q = std sqrt(4 zeta w0^3),
+
+of stationary standard deviation `std` (white noise xi; seeded per run), started at rest at
+the bridle's place at sleep, stepped at record instants (semi-implicit Euler; the parts along
+the pull removed, so the tension does no work on the point's motion). The nodes do not move.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+WANDER_STREAM = 0x77616E64  # the run seed's stream for the wander ('wand')
+
+
+class BridleWander:
+    """The offset of the asleep bridle point from its place at sleep (m, composite frame)."""
+
+    def __init__(self, std_m: float, period_s: float, damping: float, seed: int):
+        self.omega0 = 2.0 * math.pi / period_s
+        self.damping = damping
+        self.noise = std_m * math.sqrt(4.0 * damping * self.omega0 ** 3)
+        self._rng = np.random.default_rng([seed, WANDER_STREAM])
+        self.offset = np.zeros(3)
+        self.velocity = np.zeros(3)
+
+    def restart(self) -> None:
+        """At rest at the bridle's place (on falling asleep)."""
+        self.offset[:] = 0.0
+        self.velocity[:] = 0.0
+
+    def step(self, pull: np.ndarray, h: float) -> np.ndarray:
+        """Advance by h (s), `pull` the pull's unit direction (composite frame); the offset."""
+        if self.noise == 0.0:
+            return self.offset
+        w0, zeta = self.omega0, self.damping
+        self.velocity += ((-w0 * w0 * self.offset - 2.0 * zeta * w0 * self.velocity) * h
+                          + self.noise * math.sqrt(h) * self._rng.standard_normal(3))
+        self.velocity -= (self.velocity @ pull) * pull
+        self.offset += self.velocity * h
+        self.offset -= (self.offset @ pull) * pull
+        return self.offset
