@@ -4,13 +4,15 @@
 The full model's default mission (180 s, subdivisions 1) for seeds outside the accuracy set
 (16-21: the accuracy checks of bench/towing.py fly 0-15), recording at every record instant
 from 5 s after the line closed the bridle's centroid in the target's frame, the pull's
-direction there and the target's rate. Over the instants where the rate lies in BAND_DEG_S
-(where the rigid net's bias builds), the structure function of the bridle's displacement
-perpendicular to the pull, D(lag) = <|db_perp|^2> / 2 per direction, and the least-squares
-fit (in log D, every lag to 64 s, the best of STARTS) of the noise-driven damped oscillator
-of physics/wander.py: D = 2 std^2 (1 - C(lag) / C(0)), C its autocovariance. The speed
-(std omega0) is well determined; the spread and the period only with the long lags, where
-D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as good).
+direction there, the target's rate and the tether's tension. Over the instants where the
+rate lies in BAND_DEG_S (where the rigid net's bias builds), the structure function of the
+bridle's displacement perpendicular to the pull, D(lag) = <|db_perp|^2> / 2 per direction,
+and the least-squares fit (in log D, every lag to 64 s, the best of STARTS) of the
+noise-driven damped oscillator of physics/wander.py: D = 2 std^2 (1 - C(lag) / C(0)), C its
+autocovariance. The speed (std omega0) is well determined; the spread and the period only
+with the long lags, where D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as
+good). Beside it, what moves the bridle: its displacement against the tangential pull
+(`compliance`: the bridle follows the pull like a spring, through a lag of a second or two).
 
     .venv/bin/python bench/bridle_wander.py [--seeds 16 17 ...] [--workers 2] [--tracks F.npz]
 
@@ -18,7 +20,7 @@ D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as good).
 without the runs, some 3 minutes on 2 cores.)
 
 Writes bench/results/bridle_wander.json: the fit (std_m, period_s, damping, the speed per
-direction std_m omega0) and the measured and fitted D.
+direction std_m omega0), the measured and fitted D, and the compliance per lag.
 """
 from __future__ import annotations
 
@@ -34,12 +36,15 @@ RESULTS = Path(__file__).resolve().parent / 'results'
 MISSION = Path(__file__).resolve().parents[1] / 'config' / 'default.yaml'
 BAND_DEG_S = (1.0, 3.0)
 SETTLE_S = 5.0  # after the line closed
+DETREND_S = 120.0  # the compliance's running mean
+COMPLIANCE_LAGS_S = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
 STARTS = [(s, p, z) for s in (0.05, 0.3, 1.0) for p in (30.0, 100.0, 300.0)
           for z in (0.3, 1.5, 5.0)]  # the fit's starts: std (m), period (s), damping
 
 
 def bridle_track(seed: int) -> np.ndarray:
-    """(T, 8): time, the bridle in the target's frame (3), the pull there (3), the rate."""
+    """(T, 9): time, the bridle in the target's frame (3), the pull there (3), the rate, the
+    tether's tension."""
     from tethernet_ros.capture.run import CaptureRun
     from tethernet_ros.config import load_config
     from tethernet_ros.physics.target import rotation, spin_rate_deg_s
@@ -54,7 +59,7 @@ def bridle_track(seed: int) -> np.ndarray:
         r = rotation(np.ascontiguousarray(s.tstate[6:10]))
         pull = (spool - bridle) / np.linalg.norm(spool - bridle)
         rows.append([s.time_s, *((bridle - s.tstate[0:3]) @ r), *(pull @ r),
-                     spin_rate_deg_s(s.tstate, s.target.params)])
+                     spin_rate_deg_s(s.tstate, s.target.params), s.rig.tether_tension_n])
     return np.array(rows)
 
 
@@ -73,6 +78,48 @@ def structure(tracks: list[np.ndarray], lags: np.ndarray) -> np.ndarray:
             parts.append(np.einsum('ij,ij->i', db, db) - along ** 2)
         out.append(np.concatenate(parts).mean() / 2.0)
     return np.array(out)
+
+
+def _detrended(a: np.ndarray, n: int) -> np.ndarray:
+    """The (T, 3) series `a` less its running mean over n instants."""
+    k = np.ones(n) / n
+    return a - np.stack([np.convolve(a[:, j], k, mode='same') for j in range(3)], axis=1)
+
+
+def _lagged(f: np.ndarray, lag_s: float, dt: float) -> np.ndarray:
+    """The (T, 3) series `f` through a first-order lag of time constant lag_s."""
+    out = f.copy()
+    if lag_s > 0.0:
+        g = dt / lag_s
+        for i in range(1, len(f)):
+            out[i] = out[i - 1] + g * (f[i] - out[i - 1])
+    return out
+
+
+def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
+    """Per first-order lag of COMPLIANCE_LAGS_S: the least-squares compliance (m/N) of the
+    bridle's displacement on the tangential pull T (u - (u . n) n) (n the radial at the
+    bridle), both less their running mean over DETREND_S, over the instants in the band (and
+    DETREND_S / 2 from either end), and the share of the displacement's variance it explains."""
+    lo, hi = BAND_DEG_S
+    n = int(DETREND_S / dt)
+    out = []
+    for lag_s in COMPLIANCE_LAGS_S:
+        xs, ys = [], []
+        for a in tracks:
+            t, b, pull, rate, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
+            radial = b / np.linalg.norm(b, axis=1)[:, None]
+            tangential = tension[:, None] * (
+                pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+            keep = ((rate >= lo) & (rate < hi) & (t > t[0] + DETREND_S / 2)
+                    & (t < t[-1] - DETREND_S / 2))
+            xs.append(_detrended(_lagged(tangential, lag_s, dt), n)[keep].ravel())
+            ys.append(_detrended(b, n)[keep].ravel())
+        x, y = np.concatenate(xs), np.concatenate(ys)
+        c = float(x @ y / (x @ x))
+        out.append({'lag_s': lag_s, 'compliance_m_per_n': c,
+                    'explained': float(1.0 - ((y - c * x) ** 2).sum() / (y @ y))})
+    return out
 
 
 def oscillator_d(std_m: float, omega0: float, damping: float, lag_s: np.ndarray) -> np.ndarray:
@@ -120,9 +167,13 @@ def main() -> None:
                    'speed_mps_per_direction': std_m * omega0},
            'lag_s': lag_s.tolist(), 'measured_rms_m': np.sqrt(d).tolist(),
            'fitted_rms_m': np.sqrt(oscillator_d(std_m, omega0, damping, lag_s)).tolist(),
+           'compliance': compliance(tracks, dt),
            'instants_in_band': int(sum(((a[:, 7] >= lo) & (a[:, 7] < hi)).sum()
                                        for a in tracks))}
     args.out.write_text(json.dumps(doc, indent=1))
+    best = max(doc['compliance'], key=lambda r: r['explained'])
+    print(f"compliance {best['compliance_m_per_n'] * 1000:.1f} mm/N through a {best['lag_s']:g} s "
+          f"lag, explaining {best['explained']:.2f} of the detrended displacement")
     f = doc['fit']
     print(f"std {f['std_m']:.3f} m per direction, period {f['period_s']:.0f} s, damping "
           f"{f['damping']:.2f}, speed {f['speed_mps_per_direction'] * 1000:.1f} mm/s; "
