@@ -3,9 +3,10 @@ No I/O.
 
 Awake, the towed net's bridle does not stay put on the body: on the full model (seeds 16-21,
 the target's rate 1 to 3 deg/s; bench/bridle_wander.py) it moves perpendicular to the pull
-smoothly, some 13 mm/s per direction, and some 0.25 m about its mean over tens of seconds.
-Asleep, the composite's bridle point wanders so: per direction perpendicular to the pull a
-noise-driven damped oscillator,
+smoothly, some 13 mm/s per direction, a decimetre or two about its mean with the tow's
+libration (some 50 s). Asleep, the composite's bridle point may wander so (towing.bridle_wander_m
+> 0; off by default: fitted, it overshoots the bias it was meant to take away): per direction
+perpendicular to the pull a noise-driven damped oscillator,
 
     x'' = -w0^2 x - 2 zeta w0 x' + q xi(t),   q = std sqrt(4 zeta w0^3),
 
