@@ -18,9 +18,11 @@ then: nothing differs before the first sleep), as RMS; and the acceptance checks
 With `--floor-spin-deg-s` (15.000001: the detumble's chaos floor) the base case's seeds are
 flown by both models at that initial spin too, and `chaos_floor` says how far a model's
 16-run median moves for that change, and compares the models on the pooled runs (bootstrap
-90 % intervals of the medians and of their ratio); with `--follow-floor` the follow check
-is also made of the full model against itself (`follow_floor`: its velocities scaled by
-1 + 1e-9 at the first sleep), which says how deterministic those 10 s are.
+90 % intervals of the medians and of their ratio; `median_rate_every_10_s`: both models'
+median target rate over them every 10 s, where in the tow they part); with `--follow-floor`
+the follow check is also made of the full model against itself (`follow_floor`: its
+velocities scaled by 1 + 1e-9 at the first sleep), which says how deterministic those 10 s
+are.
 Two processes at most (the machine has two cores).
 """
 from __future__ import annotations
@@ -60,6 +62,7 @@ FOLLOW_S = 10.0  # the window after the first sleep compared state by state
 RESAMPLES = 20000  # bootstrap resamples of the chaos floor's intervals (seeded)
 # the issue's bars (distributions: the detumble is chaotic)
 MEDIAN_FRACTION, PEAK_TENSION_N, CLOSEST_M, FOLLOW_RMS_DEG_S = 0.15, 1.0, 1.0, 0.1
+RATE_EVERY_S = 10.0  # the pooled median rates' grid (s)
 
 
 def mission_config(overrides: list[str], model: str, duration_s: float, subdivisions: int):
@@ -287,6 +290,19 @@ def _chaos_floor(runs: dict[tuple[str, bool], list[dict]]) -> dict:
     return out
 
 
+def _median_rates(runs: dict[tuple[str, bool], list[dict]], duration_s: float) -> dict:
+    """Each model's median target rate (deg/s) over its pooled runs (both spins) every
+    RATE_EVERY_S, and rigid / full - 1 there: when in the tow the models part."""
+    grid = np.arange(RATE_EVERY_S, duration_s + 1e-9, RATE_EVERY_S)
+    out = {'time_s': grid.tolist()}
+    for model in MODELS:
+        rates = [np.interp(grid, *map(np.asarray, r['rate_series']))
+                 for floor in (False, True) for r in runs[(model, floor)]]
+        out[model] = np.median(rates, axis=0).tolist()
+    out['ratio'] = (np.asarray(out['rigid']) / np.asarray(out['full']) - 1.0).tolist()
+    return out
+
+
 def accuracy(args) -> dict:
     """Both models over the seeds of every case."""
     floor = [f'target.spin_rate_deg_s={args.floor_spin_deg_s}'] if args.floor_spin_deg_s else []
@@ -326,6 +342,7 @@ def accuracy(args) -> dict:
             at = {(m, at_floor): runs(case, floor if at_floor else CASES[case], m)
                   for m in MODELS for at_floor in (False, True)}
             cases[case]['chaos_floor'] = _chaos_floor(at)
+            cases[case]['median_rate_every_10_s'] = _median_rates(at, args.duration)
             cases[case]['runs_at_floor_spin'] = [
                 {k: v for k, v in r.items() if k != 'rate_series'}
                 for m in MODELS for r in at[(m, True)]]
@@ -338,7 +355,8 @@ def accuracy(args) -> dict:
             'settings': {k: load_config(MISSION, args.set).towing.__dict__[k] for k in (
                 'sleep_speed_mps', 'sleep_hold_s', 'sleep_tension_margin',
                 'wake_tension_fraction', 'wake_tension_n',
-                'wake_angle_deg')}}
+                'wake_angle_deg', 'bridle_wander_m', 'bridle_wander_period_s',
+                'bridle_wander_damping')}}
 
 
 def main() -> None:
