@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import lfilter
 
 RESULTS = Path(__file__).resolve().parent / 'results'
 MISSION = Path(__file__).resolve().parents[1] / 'config' / 'default.yaml'
@@ -63,16 +64,20 @@ def bridle_track(seed: int) -> np.ndarray:
     return np.array(rows)
 
 
+def in_band(rate: np.ndarray) -> np.ndarray:
+    """Where the target's rate (deg/s) lies in BAND_DEG_S."""
+    return (rate >= BAND_DEG_S[0]) & (rate < BAND_DEG_S[1])
+
+
 def structure(tracks: list[np.ndarray], lags: np.ndarray) -> np.ndarray:
     """D(lag) per direction perpendicular to the pull (m^2), both ends in the band."""
-    lo, hi = BAND_DEG_S
     out = []
     for lag in lags:
         parts = []
         for a in tracks:
-            b, pull, rate = a[:, 1:4], a[:, 4:7], a[:, 7]
+            b, pull, band = a[:, 1:4], a[:, 4:7], in_band(a[:, 7])
             i = np.arange(len(a) - lag)
-            i = i[(rate[i] >= lo) & (rate[i] < hi) & (rate[i + lag] >= lo) & (rate[i + lag] < hi)]
+            i = i[band[i] & band[i + lag]]
             db = b[i + lag] - b[i]
             along = np.einsum('ij,ij->i', db, pull[i])
             parts.append(np.einsum('ij,ij->i', db, db) - along ** 2)
@@ -88,12 +93,10 @@ def _detrended(a: np.ndarray, n: int) -> np.ndarray:
 
 def _lagged(f: np.ndarray, lag_s: float, dt: float) -> np.ndarray:
     """The (T, 3) series `f` through a first-order lag of time constant lag_s."""
-    out = f.copy()
-    if lag_s > 0.0:
-        g = dt / lag_s
-        for i in range(1, len(f)):
-            out[i] = out[i - 1] + g * (f[i] - out[i - 1])
-    return out
+    if lag_s == 0.0:
+        return f
+    g = dt / lag_s  # y[i] = y[i - 1] + g (f[i] - y[i - 1]), y[0] = f[0]
+    return lfilter([g], [1.0, g - 1.0], f, axis=0, zi=(1.0 - g) * f[:1])[0]
 
 
 def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
@@ -101,18 +104,16 @@ def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
     bridle's displacement on the tangential pull T (u - (u . n) n) (n the radial at the
     bridle), both less their running mean over DETREND_S, over the instants in the band (and
     DETREND_S / 2 from either end), and the share of the displacement's variance it explains."""
-    lo, hi = BAND_DEG_S
     n = int(DETREND_S / dt)
     out = []
     for lag_s in COMPLIANCE_LAGS_S:
         xs, ys = [], []
         for a in tracks:
-            t, b, pull, rate, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
+            t, b, pull, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 8]
             radial = b / np.linalg.norm(b, axis=1)[:, None]
             tangential = tension[:, None] * (
                 pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
-            keep = ((rate >= lo) & (rate < hi) & (t > t[0] + DETREND_S / 2)
-                    & (t < t[-1] - DETREND_S / 2))
+            keep = in_band(a[:, 7]) & (t > t[0] + DETREND_S / 2) & (t < t[-1] - DETREND_S / 2)
             xs.append(_detrended(_lagged(tangential, lag_s, dt), n)[keep].ravel())
             ys.append(_detrended(b, n)[keep].ravel())
         x, y = np.concatenate(xs), np.concatenate(ys)
@@ -152,7 +153,6 @@ def main() -> None:
         if args.tracks is not None:
             np.savez(args.tracks, **{f'seed{seed}': a for seed, a in zip(args.seeds, tracks)})
     dt = float(np.median(np.diff(tracks[0][:, 0])))
-    lo, hi = BAND_DEG_S
     lags = np.unique(np.round(np.geomspace(1, 6000, 40)).astype(int))
     lag_s = lags * dt
     d = structure(tracks, lags)
@@ -168,8 +168,7 @@ def main() -> None:
            'lag_s': lag_s.tolist(), 'measured_rms_m': np.sqrt(d).tolist(),
            'fitted_rms_m': np.sqrt(oscillator_d(std_m, omega0, damping, lag_s)).tolist(),
            'compliance': compliance(tracks, dt),
-           'instants_in_band': int(sum(((a[:, 7] >= lo) & (a[:, 7] < hi)).sum()
-                                       for a in tracks))}
+           'instants_in_band': int(sum(in_band(a[:, 7]).sum() for a in tracks))}
     args.out.write_text(json.dumps(doc, indent=1))
     best = max(doc['compliance'], key=lambda r: r['explained'])
     print(f"compliance {best['compliance_m_per_n'] * 1000:.1f} mm/N through a {best['lag_s']:g} s "
