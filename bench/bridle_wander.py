@@ -12,7 +12,9 @@ noise-driven damped oscillator of physics/wander.py: D = 2 std^2 (1 - C(lag) / C
 autocovariance. The speed (std omega0) is well determined; the spread and the period only
 with the long lags, where D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as
 good). Beside it, what moves the bridle: its displacement against the tangential pull
-(`compliance`: the bridle follows the pull like a spring, through a lag of a second or two).
+(`compliance`: the bridle follows the pull like a spring, through a lag of a second or two),
+and how well that give (towing.bridle_give_*) predicts the bridle over 10 s from any instant,
+by the target's rate then, against a fixed point (`give_prediction`).
 
     .venv/bin/python bench/bridle_wander.py [--seeds 16 17 ...] [--workers 2] [--tracks F.npz]
 
@@ -20,7 +22,8 @@ good). Beside it, what moves the bridle: its displacement against the tangential
 without the runs, some 3 minutes on 2 cores.)
 
 Writes bench/results/bridle_wander.json: the fit (std_m, period_s, damping, the speed per
-direction std_m omega0), the measured and fitted D, and the compliance per lag.
+direction std_m omega0), the measured and fitted D, the compliance per lag and the give's
+prediction.
 """
 from __future__ import annotations
 
@@ -39,6 +42,9 @@ BAND_DEG_S = (1.0, 3.0)
 SETTLE_S = 5.0  # after the line closed
 DETREND_S = 120.0  # the compliance's running mean
 COMPLIANCE_LAGS_S = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
+GIVE = (0.0321, 1.0)  # the give judged by give_prediction: m/N, lag (s); the compliance's fit
+PREDICT_S, PREDICT_EVERY_S = 10.0, 2.0  # give_prediction's windows
+PREDICT_BINS_DEG_S = (0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 12.0, 20.0)
 STARTS = [(s, p, z) for s in (0.05, 0.3, 1.0) for p in (30.0, 100.0, 300.0)
           for z in (0.3, 1.5, 5.0)]  # the fit's starts: std (m), period (s), damping
 
@@ -123,6 +129,40 @@ def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
     return out
 
 
+def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: float,
+                    lag_s: float) -> list[dict]:
+    """How well the asleep give (physics/wander.py's BridleGive, not held) predicts the
+    bridle over PREDICT_S: from every instant PREDICT_EVERY_S apart, the RMS over the window
+    of the bridle's displacement perpendicular to the pull less the give's (zero at the
+    window's start: the lag started at the tangential pull then), against the displacement
+    itself (a fixed bridle's error); medians over the windows by the target's rate at the
+    start (PREDICT_BINS_DEG_S)."""
+    n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
+    rows = []
+    for a in tracks:
+        b, pull, rate, tension = a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
+        radial = b / np.linalg.norm(b, axis=1)[:, None]
+        tangential = tension[:, None] * (
+            pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+        for i in range(0, len(a) - n, every):
+            window = slice(i, i + n)
+            give = compliance_m_per_n * (_lagged(tangential[window], lag_s, dt) - tangential[i])
+            moved = b[window] - b[i]
+            u = pull[window]
+            rms = [np.sqrt(np.mean(np.sum(d * d, axis=1) - np.einsum('ij,ij->i', d, u) ** 2))
+                   for d in (moved, moved - give)]
+            rows.append((rate[i], *rms))
+    r = np.array(rows)
+    out = []
+    for lo, hi in zip(PREDICT_BINS_DEG_S[:-1], PREDICT_BINS_DEG_S[1:]):
+        m = (r[:, 0] >= lo) & (r[:, 0] < hi)
+        if m.any():
+            out.append({'rate_deg_s': [lo, hi], 'windows': int(m.sum()),
+                        'fixed_error_m': float(np.median(r[m, 1])),
+                        'give_error_m': float(np.median(r[m, 2]))})
+    return out
+
+
 def oscillator_d(std_m: float, omega0: float, damping: float, lag_s: np.ndarray) -> np.ndarray:
     """D(lag) = <(x(t + lag) - x(t))^2> of x'' = -w0^2 x - 2 zeta w0 x' + noise, of
     stationary standard deviation std_m."""
@@ -168,8 +208,13 @@ def main() -> None:
            'lag_s': lag_s.tolist(), 'measured_rms_m': np.sqrt(d).tolist(),
            'fitted_rms_m': np.sqrt(oscillator_d(std_m, omega0, damping, lag_s)).tolist(),
            'compliance': compliance(tracks, dt),
+           'give_prediction': give_prediction(tracks, dt, *GIVE),
            'instants_in_band': int(sum(in_band(a[:, 7]).sum() for a in tracks))}
     args.out.write_text(json.dumps(doc, indent=1))
+    for row in doc['give_prediction']:
+        print(f"rate {row['rate_deg_s'][0]:g}-{row['rate_deg_s'][1]:g} deg/s: over "
+              f"{PREDICT_S:g} s the bridle off a fixed point {row['fixed_error_m'] * 1000:.0f} "
+              f"mm, off the give {row['give_error_m'] * 1000:.0f} mm ({row['windows']} windows)")
     best = max(doc['compliance'], key=lambda r: r['explained'])
     print(f"compliance {best['compliance_m_per_n'] * 1000:.1f} mm/N through a {best['lag_s']:g} s "
           f"lag, explaining {best['explained']:.2f} of the detrended displacement")

@@ -128,6 +128,9 @@ tethernet_capture:
       bridle_wander_m: 0.0
       bridle_wander_period_s: 51.7
       bridle_wander_damping: 0.05
+      bridle_give_m_per_n: 0.0
+      bridle_give_lag_s: 1.0
+      bridle_give_below_deg_s: 6.0
     detumble:
       enabled: true
       law: damping

@@ -269,19 +269,23 @@ def _asleep_run(overrides, chunk=None, until_s=32.0):
     return run, first, sleep.composite.bridle_body.copy(), pull
 
 
-def test_the_asleep_bridle_wanders_across_the_pull_the_same_whatever_the_chunks():
+@pytest.mark.parametrize('on, least_m, most_m', [
+    (['towing.bridle_wander_m=0.107'], 0.01, 0.5),
+    (['towing.bridle_give_m_per_n=0.032', 'towing.bridle_give_below_deg_s=1000'], 1e-4, 0.1)])
+def test_the_asleep_bridle_moves_across_the_pull_the_same_whatever_the_chunks(
+        on, least_m, most_m):
     """Asleep, the point the tether pulls at wanders on the body (towing.bridle_wander_m at
-    its fitted 0.107 m, seeded by the run): centimetres over some 10 s, not along the pull;
-    it is stepped at record instants, so the run is the same, bit for bit, stepped by record
-    intervals or by 7 steps at a time; with the wander off (the default) the point stays
-    where the bridle fell asleep."""
-    on = ['towing.bridle_wander_m=0.107']
+    its fitted 0.107 m, seeded by the run: centimetres over some 10 s) or gives under the
+    tangential pull (towing.bridle_give_m_per_n at its fitted 32 mm/N, not held at any rate:
+    the pull's change of a few newtons), not along the pull; both are stepped at record
+    instants, so the run is the same, bit for bit, stepped by record intervals or by 7 steps
+    at a time; with both off (the default) the point stays where the bridle fell asleep."""
     run, (slept_s, at_sleep, sleeps), now, pull = _asleep_run(on)
     s = run.solver
     assert s.asleep and s.net_sleep.sleeps == sleeps, 'seed 0 does not stay asleep'
     assert s.time_s - slept_s > 8.0
     moved = now - at_sleep
-    assert 0.01 < np.linalg.norm(moved) < 0.5
+    assert least_m < np.linalg.norm(moved) < most_m
     assert abs(moved @ pull) < 0.1 * np.linalg.norm(moved)  # across the pull (it turns)
     chunked = _asleep_run(on, chunk=7)[0].solver
     assert np.array_equal(chunked.x, s.x) and np.array_equal(chunked.tstate, s.tstate)

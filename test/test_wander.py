@@ -1,5 +1,6 @@
-"""The asleep bridle's wander (physics/wander.py): its statistics are the configured ones, it
-stays perpendicular to the pull, it is seeded, and off it draws nothing."""
+"""The asleep bridle's wander and give (physics/wander.py): the wander's statistics are the
+configured ones, it stays perpendicular to the pull, it is seeded, and off it draws nothing;
+the give follows the tangential pull's change through its lag."""
 from __future__ import annotations
 
 import math
@@ -7,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from tethernet_ros.physics.wander import BridleWander
+from tethernet_ros.physics.wander import BridleGive, BridleWander, tangential_pull
 
 STD_M, PERIOD_S, DAMPING = 0.107, 51.7, 0.05
 
@@ -52,3 +53,28 @@ def test_the_wander_is_seeded_and_off_draws_nothing():
     assert not off.step(pull, 0.01).any()
     assert off._rng.bit_generator.state == BridleWander(0.0, PERIOD_S, DAMPING, 5) \
         ._rng.bit_generator.state
+
+
+def test_the_give_follows_the_pull_through_its_lag_whatever_the_steps():
+    """From sleep the give is the compliance times the tangential pull's change through a
+    first-order lag: after a step change of the pull held for t, C dF (1 - exp(-t / lag)),
+    the same in steps of 0.01 s or 0.3 s; zero at sleep; held (unchanged) while the target
+    turns faster than below_deg_s."""
+    compliance, lag_s, below = 0.032, 1.0, 6.0
+    at_sleep, now = np.array([1.0, -2.0, 0.0]), np.array([4.0, 0.5, 0.0])
+    for h in (0.01, 0.3):
+        give = BridleGive(compliance, lag_s, below)
+        give.restart(at_sleep)
+        assert not give.step(at_sleep, h, 3.0).any()
+        for _ in range(int(round(3.0 / h))):
+            offset = give.step(now, h, 3.0).copy()
+        expected = compliance * (now - at_sleep) * (1.0 - math.exp(-3.0 / lag_s))
+        np.testing.assert_allclose(offset, expected, rtol=1e-12)
+        held = [give.step(2.0 * now, h, 8.0).copy() for _ in range(10)]
+        np.testing.assert_allclose(held, [offset] * 10, rtol=1e-12)
+        assert np.linalg.norm(give.step(2.0 * now, h, 5.0) - offset) > 1e-6  # gives again
+
+
+def test_the_tangential_pull_is_the_pull_less_its_radial_part():
+    bridle, pull = np.array([0.0, 0.0, 2.0]), np.array([0.6, 0.0, 0.8])
+    np.testing.assert_allclose(tangential_pull(bridle, pull, 10.0), [6.0, 0.0, 0.0])

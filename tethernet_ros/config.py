@@ -269,6 +269,16 @@ class TowingConfig:
                                          'period 2 pi / omega_0 (the fit)')
     bridle_wander_damping: float = spec(0.05, 0.01, 20.0, 'rigid: the wander\'s damping '
                                         'ratio (the fit)')
+    bridle_give_m_per_n: float = spec(0.0, 0.0, 1.0, 'rigid: the asleep tether\'s bridle '
+                                      'point gives under the pull\'s part tangential to the '
+                                      'body, as the awake net\'s does: metres per newton of '
+                                      'its change since sleep (0: no give; the fit to the full '
+                                      'model: 0.032)')
+    bridle_give_lag_s: float = spec(1.0, 0.01, 100.0, 'rigid: the give\'s first-order lag '
+                                    '(the fit)')
+    bridle_give_below_deg_s: float = spec(6.0, 0.0, 1e3, 'rigid: the give is held while '
+                                          'the target turns faster than this (above it the '
+                                          'full model\'s bridle does not give so)')
 
 
 @dataclass(frozen=True)

@@ -28,10 +28,11 @@ from tethernet_ros.physics.target import (
     integrate_target,
     inverse_inertia_world,
     rotation,
+    spin_rate_deg_s,
     target_state,
 )
 from tethernet_ros.physics.tether import pull_on_chaser, wrench_step
-from tethernet_ros.physics.wander import BridleWander
+from tethernet_ros.physics.wander import BridleGive, BridleWander, tangential_pull
 
 
 @dataclass
@@ -226,8 +227,9 @@ class NetSleep:
     when the tether's tension exceeds the largest it carried awake since the line closed by
     towing.wake_tension_fraction plus towing.wake_tension_n, when the pull's direction in the
     body's frame turns more than towing.wake_angle_deg from its direction at sleep (judged
-    above wake_tension_n), or on `wake()`. Asleep with one tether, the bridle point wanders
-    on the body (physics/wander.py; towing.bridle_wander_*), moved at each `wander_bridle`."""
+    above wake_tension_n), or on `wake()`. Asleep with one tether, the bridle point gives
+    under the pull and wanders on the body (physics/wander.py; towing.bridle_give_*,
+    towing.bridle_wander_*), moved at each `wander_bridle`."""
 
     def __init__(self, towing, seed: int, *, wander: bool = True):
         self.speed_mps = towing.sleep_speed_mps
@@ -243,6 +245,8 @@ class NetSleep:
         self.wander = BridleWander(towing.bridle_wander_m if wander else 0.0,
                                    towing.bridle_wander_period_s, towing.bridle_wander_damping,
                                    seed)
+        self.give = BridleGive(towing.bridle_give_m_per_n if wander else 0.0,
+                               towing.bridle_give_lag_s, towing.bridle_give_below_deg_s)
         self._anchor = np.zeros(3)  # the bridle point at sleep, composite frame
         self._wandered_s = 0.0      # the instant the wander was last stepped to
         self.pull_body = np.zeros(3)  # the pull's direction at sleep, composite frame
@@ -296,26 +300,44 @@ class NetSleep:
                                             nodes_body - last[1])))
         return moved < self.speed_mps * (time_s - last[0])
 
-    def fall_asleep(self, composite: Composite, attach_point: np.ndarray,
-                    time_s: float) -> None:
+    def fall_asleep(self, composite: Composite, attach_point: np.ndarray, time_s: float,
+                    tension_n: float) -> None:
         """Asleep from now on (`time_s`) as `composite`; the load's reference is the largest
-        tension carried awake and the pull's direction now; the wander starts at rest."""
+        tension carried awake and the pull's direction now; the wander starts at rest, the
+        give at zero under the tether's `tension_n` now."""
         self.composite = composite
         self._anchor = composite.bridle_body.copy()
         self.wander.restart()
         self._wandered_s = time_s
         self.wake_above_n = self.proof_n * (1.0 + self.tension_fraction) + self.tension_n
         self.pull_body = self.pull_direction(attach_point)
+        if self.give.compliance > 0.0:
+            self.give.restart(self._tangential(self.pull_body, tension_n))
         self._judged = None
         self.sleeps += 1
 
-    def wander_bridle(self, time_s: float, attach_point: np.ndarray) -> None:
-        """Asleep: step the bridle point's wander to `time_s` (a record instant), the pull
-        toward the chaser's `attach_point`."""
+    def _tangential(self, pull: np.ndarray, tension_n: float) -> np.ndarray:
+        """The tangential pull at the bridle's place at sleep (N, the target's frame)."""
+        c = self.composite
+        axes = c.target_axes  # the target's frame to the composite's
+        return axes.T @ tangential_pull(self._anchor - c.target_body, pull, tension_n)
+
+    def wander_bridle(self, time_s: float, attach_point: np.ndarray, tension_n: float) -> None:
+        """Asleep: step the bridle point's give and wander to `time_s` (a record instant),
+        the pull toward the chaser's `attach_point` at the tether's `tension_n`; their parts
+        along the pull removed."""
         h, self._wandered_s = time_s - self._wandered_s, time_s
-        if h > 0.0 and self.wander.noise > 0.0:
-            offset = self.wander.step(self.pull_direction(attach_point), h)
-            self.composite.bridle_body[:] = self._anchor + offset
+        if h <= 0.0 or self.wander.noise == 0.0 and self.give.compliance == 0.0:
+            return
+        pull = self.pull_direction(attach_point)
+        offset = self.wander.step(pull, h)
+        if self.give.compliance > 0.0:
+            c = self.composite
+            give = self.give.step(self._tangential(pull, tension_n), h,
+                                  spin_rate_deg_s(c.state, c.params))
+            offset = offset + c.target_axes @ give
+            offset -= (offset @ pull) * pull
+        self.composite.bridle_body[:] = self._anchor + offset
 
     def wake(self, cause: str) -> Composite:
         """Awake (cause in WAKE_CAUSES); returns the composite to split."""

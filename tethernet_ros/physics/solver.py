@@ -208,7 +208,7 @@ class Solver:
             if cause is not None:
                 self.wake_net(cause)
             else:
-                sleep.wander_bridle(self.time_s, attach)
+                sleep.wander_bridle(self.time_s, attach, rig.tether_tension_n)
             return
         nodes_body = ((self.x - self.tstate[0:3]) @ rotation(np.ascontiguousarray(
             self.tstate[6:10])) if sleep.judging(self.time_s) else None)  # once a hold
@@ -216,7 +216,7 @@ class Solver:
                        rig.tether_max_tension_n):
             composite = merge(self.x, self.v, self.model.mass, self.tstate, self.tparams,
                               rig.bridle, rig.bridle2 if rig.tether2 is not None else None)
-            sleep.fall_asleep(composite, attach, self.time_s)
+            sleep.fall_asleep(composite, attach, self.time_s, rig.tether_tension_n)
             self._asleep = Target(*target_state(composite.state), composite.params,
                                   np.zeros((0, N_BOX)), new_events())
             split(composite, self.x, self.v, self.tstate, self.tparams)

@@ -1,5 +1,5 @@
-"""The asleep bridle's wander on the body (towing.net_model rigid; docs/model.md section 13).
-No I/O.
+"""The asleep bridle's motion on the body (towing.net_model rigid; docs/model.md section 13):
+its give under the pull and its wander. No I/O.
 
 Awake, the towed net's bridle does not stay put on the body: on the full model (seeds 16-21,
 the target's rate 1 to 3 deg/s; bench/bridle_wander.py) it moves perpendicular to the pull
@@ -13,6 +13,14 @@ perpendicular to the pull a noise-driven damped oscillator,
 of stationary standard deviation `std` (white noise xi; seeded per run), started at rest at
 the bridle's place at sleep, stepped at record instants (semi-implicit Euler; the parts along
 the pull removed, so the tension does no work on the point's motion). The nodes do not move.
+
+Awake, the bridle also gives under the pull's part tangential to the body like a spring
+through a lag (on the same runs: 32 mm/N through about a second, three quarters of its motion
+within two minutes): asleep it may give so (towing.bridle_give_m_per_n > 0), from where it was
+at sleep, by the compliance times the tangential pull's change since, through a first-order
+lag, held while the target turns faster than towing.bridle_give_below_deg_s (early in the
+tow, where the full model's bridle does not give so); the wander is then what the give
+leaves.
 """
 from __future__ import annotations
 
@@ -50,3 +58,37 @@ class BridleWander:
         self.offset += self.velocity * h
         self.offset -= (self.offset @ pull) * pull
         return self.offset
+
+
+def tangential_pull(bridle_m: np.ndarray, pull: np.ndarray, tension_n: float) -> np.ndarray:
+    """The pull's part tangential to the body at the bridle (N): T (u - (u . n) n), n the
+    radial to `bridle_m` (from the target's centre), u the pull's unit direction."""
+    radial = bridle_m / max(float(np.linalg.norm(bridle_m)), 1e-12)
+    return tension_n * (pull - (pull @ radial) * radial)
+
+
+class BridleGive:
+    """The asleep bridle point's give under the pull's tangential part (m, the target's
+    frame): the compliance times that part's change since sleep through a first-order lag,
+    held while the target turns faster than `below_deg_s`."""
+
+    def __init__(self, compliance_m_per_n: float, lag_s: float, below_deg_s: float):
+        self.compliance = compliance_m_per_n
+        self.lag_s = lag_s
+        self.below_deg_s = below_deg_s
+        self._lagged = np.zeros(3)
+        self._zero = np.zeros(3)
+
+    def restart(self, tangential_n: np.ndarray) -> None:
+        """On falling asleep, under the tangential pull then (N): the give is zero."""
+        self._lagged = tangential_n.copy()
+        self._zero = tangential_n.copy()
+
+    def step(self, tangential_n: np.ndarray, h: float, rate_deg_s: float) -> np.ndarray:
+        """Advance by h (s) under the tangential pull now (N, held over the step), the
+        target's rate `rate_deg_s`; the give."""
+        change = (1.0 - math.exp(-h / self.lag_s)) * (tangential_n - self._lagged)
+        self._lagged += change
+        if rate_deg_s >= self.below_deg_s:
+            self._zero += change  # held
+        return self.compliance * (self._lagged - self._zero)
