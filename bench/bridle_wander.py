@@ -13,8 +13,9 @@ autocovariance. The speed (std omega0) is well determined; the spread and the pe
 with the long lags, where D turns back (over lags to 40 s alone fits of 0.25 to 4 m are as
 good). Beside it, what moves the bridle: its displacement against the tangential pull
 (`compliance`: the bridle follows the pull like a spring, through a lag of a second or two),
-and how well that give (towing.bridle_give_*) predicts the bridle over 10 s from any instant,
-by the target's rate then, against a fixed point (`give_prediction`).
+how well that give (towing.bridle_give_*) predicts the bridle over 10 s from any instant, by
+the target's rate then, against a fixed point (`give_prediction`), and how far the bridle
+gives for how large a change of the pull (`give_saturation`: the give's limit).
 
     .venv/bin/python bench/bridle_wander.py [--seeds 16 17 ...] [--workers 2] [--tracks F.npz]
 
@@ -22,8 +23,8 @@ by the target's rate then, against a fixed point (`give_prediction`).
 without the runs, some 3 minutes on 2 cores.)
 
 Writes bench/results/bridle_wander.json: the fit (std_m, period_s, damping, the speed per
-direction std_m omega0), the measured and fitted D, the compliance per lag and the give's
-prediction.
+direction std_m omega0), the measured and fitted D, the compliance per lag, the give's
+prediction and its saturation.
 """
 from __future__ import annotations
 
@@ -45,6 +46,9 @@ COMPLIANCE_LAGS_S = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0)
 GIVE = (0.0321, 1.0)  # the give judged by give_prediction: m/N, lag (s); the compliance's fit
 PREDICT_S, PREDICT_EVERY_S = 10.0, 2.0  # give_prediction's windows
 PREDICT_BINS_DEG_S = (0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 12.0, 20.0)
+SATURATION_BELOW_DEG_S = 6.0  # give_saturation's windows: where the give is not held
+SATURATION_BINS_N = (0.0, 1.0, 3.0, 6.0, 12.0, 40.0)
+SATURATION_LARGE_N = 6.0
 STARTS = [(s, p, z) for s in (0.05, 0.3, 1.0) for p in (30.0, 100.0, 300.0)
           for z in (0.3, 1.5, 5.0)]  # the fit's starts: std (m), period (s), damping
 
@@ -163,6 +167,41 @@ def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: flo
     return out
 
 
+def give_saturation(tracks: list[np.ndarray], dt: float, lag_s: float) -> dict:
+    """How far the bridle gives over PREDICT_S for how large a change of the (lagged)
+    tangential pull, from every instant PREDICT_EVERY_S apart at which the target turns
+    slower than SATURATION_BELOW_DEG_S (both perpendicular to the pull at the window's end):
+    per bin of the change (SATURATION_BINS_N) the windows, the compliance fitting them
+    (sum d . dF / sum |dF|^2) and the median |d|; `limit_m`, the median |d| over the windows
+    whose change exceeds SATURATION_LARGE_N."""
+    n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
+    rows = []
+    for a in tracks:
+        b, pull, rate, tension = a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
+        radial = b / np.linalg.norm(b, axis=1)[:, None]
+        tangential = tension[:, None] * (
+            pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+        for i in range(0, len(a) - n, every):
+            if rate[i] >= SATURATION_BELOW_DEG_S:
+                continue
+            end = i + n - 1
+            u = pull[end]
+            change = _lagged(tangential[i:i + n], lag_s, dt)[-1] - tangential[i]
+            moved = b[end] - b[i]
+            change, moved = change - (change @ u) * u, moved - (moved @ u) * u
+            rows.append((float(np.linalg.norm(change)), float(moved @ change),
+                         float(np.linalg.norm(moved))))
+    r = np.array(rows)
+    bins = []
+    for lo, hi in zip(SATURATION_BINS_N[:-1], SATURATION_BINS_N[1:]):
+        m = (r[:, 0] >= lo) & (r[:, 0] < hi)
+        if m.any():
+            bins.append({'change_n': [lo, hi], 'windows': int(m.sum()),
+                         'compliance_m_per_n': float(r[m, 1].sum() / (r[m, 0] ** 2).sum()),
+                         'moved_m_median': float(np.median(r[m, 2]))})
+    return {'bins': bins, 'limit_m': float(np.median(r[r[:, 0] > SATURATION_LARGE_N, 2]))}
+
+
 def oscillator_d(std_m: float, omega0: float, damping: float, lag_s: np.ndarray) -> np.ndarray:
     """D(lag) = <(x(t + lag) - x(t))^2> of x'' = -w0^2 x - 2 zeta w0 x' + noise, of
     stationary standard deviation std_m."""
@@ -209,12 +248,19 @@ def main() -> None:
            'fitted_rms_m': np.sqrt(oscillator_d(std_m, omega0, damping, lag_s)).tolist(),
            'compliance': compliance(tracks, dt),
            'give_prediction': give_prediction(tracks, dt, *GIVE),
+           'give_saturation': give_saturation(tracks, dt, GIVE[1]),
            'instants_in_band': int(sum(in_band(a[:, 7]).sum() for a in tracks))}
     args.out.write_text(json.dumps(doc, indent=1))
     for row in doc['give_prediction']:
         print(f"rate {row['rate_deg_s'][0]:g}-{row['rate_deg_s'][1]:g} deg/s: over "
               f"{PREDICT_S:g} s the bridle off a fixed point {row['fixed_error_m'] * 1000:.0f} "
               f"mm, off the give {row['give_error_m'] * 1000:.0f} mm ({row['windows']} windows)")
+    for row in doc['give_saturation']['bins']:
+        print(f"pull's change {row['change_n'][0]:g}-{row['change_n'][1]:g} N over "
+              f"{PREDICT_S:g} s: {row['compliance_m_per_n'] * 1000:.1f} mm/N, the bridle "
+              f"{row['moved_m_median'] * 1000:.0f} mm (median, {row['windows']} windows)")
+    print(f"give limit {doc['give_saturation']['limit_m'] * 1000:.0f} mm (the median over "
+          f"changes above {SATURATION_LARGE_N:g} N)")
     best = max(doc['compliance'], key=lambda r: r['explained'])
     print(f"compliance {best['compliance_m_per_n'] * 1000:.1f} mm/N through a {best['lag_s']:g} s "
           f"lag, explaining {best['explained']:.2f} of the detrended displacement")

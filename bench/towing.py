@@ -357,7 +357,7 @@ def accuracy(args) -> dict:
                 'wake_tension_fraction', 'wake_tension_n',
                 'wake_angle_deg', 'bridle_wander_m', 'bridle_wander_period_s',
                 'bridle_wander_damping', 'bridle_give_m_per_n', 'bridle_give_lag_s',
-                'bridle_give_below_deg_s')}}
+                'bridle_give_below_deg_s', 'bridle_give_limit_m')}}
 
 
 def main() -> None:

@@ -139,6 +139,7 @@ tethernet_capture:
       bridle_give_m_per_n: 0.0
       bridle_give_lag_s: 1.0
       bridle_give_below_deg_s: 6.0
+      bridle_give_limit_m: 0.146
     detumble:
       enabled: true
       done_rate_deg_s: 0.0

@@ -75,6 +75,15 @@ def test_the_give_follows_the_pull_through_its_lag_whatever_the_steps():
         assert np.linalg.norm(give.step(2.0 * now, h, 5.0) - offset) > 1e-6  # gives again
 
 
+def test_the_give_is_at_most_its_limit_along_its_direction():
+    give = BridleGive(0.032, 1.0, 6.0, limit_m=0.05)
+    give.restart(np.zeros(3))
+    pull = np.array([0.0, 30.0, 40.0])  # a 50 N change: 1.6 m unlimited
+    for _ in range(100):
+        offset = give.step(pull, 0.1, 3.0)
+    np.testing.assert_allclose(offset, 0.05 * pull / 50.0, rtol=1e-6)
+
+
 def test_the_tangential_pull_is_the_pull_less_its_radial_part():
     bridle, pull = np.array([0.0, 0.0, 2.0]), np.array([0.6, 0.0, 0.8])
     np.testing.assert_allclose(tangential_pull(bridle, pull, 10.0), [6.0, 0.0, 0.0])

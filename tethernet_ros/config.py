@@ -279,6 +279,8 @@ class TowingConfig:
     bridle_give_below_deg_s: float = spec(6.0, 0.0, 1e3, 'rigid: the give is held while '
                                           'the target turns faster than this (above it the '
                                           'full model\'s bridle does not give so)')
+    bridle_give_limit_m: float = spec(0.146, 0.0, 5.0, 'rigid: the give\'s largest length '
+                                      '(the full model\'s bridle gives hardly further)')
 
 
 @dataclass(frozen=True)

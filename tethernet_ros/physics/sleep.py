@@ -246,7 +246,8 @@ class NetSleep:
                                    towing.bridle_wander_period_s, towing.bridle_wander_damping,
                                    seed)
         self.give = BridleGive(towing.bridle_give_m_per_n if wander else 0.0,
-                               towing.bridle_give_lag_s, towing.bridle_give_below_deg_s)
+                               towing.bridle_give_lag_s, towing.bridle_give_below_deg_s,
+                               towing.bridle_give_limit_m)
         self._anchor = np.zeros(3)  # the bridle point at sleep, composite frame
         self._wandered_s = 0.0      # the instant the wander was last stepped to
         self.pull_body = np.zeros(3)  # the pull's direction at sleep, composite frame

@@ -18,9 +18,10 @@ Awake, the bridle also gives under the pull's part tangential to the body like a
 through a lag (on the same runs: 32 mm/N through about a second, three quarters of its motion
 within two minutes): asleep it may give so (towing.bridle_give_m_per_n > 0), from where it was
 at sleep, by the compliance times the tangential pull's change since, through a first-order
-lag, held while the target turns faster than towing.bridle_give_below_deg_s (early in the
-tow, where the full model's bridle does not give so); the wander is then what the give
-leaves.
+lag, at most towing.bridle_give_limit_m long (over 10 s the full model's bridle gives in
+proportion to the pull's change up to some 5 N, then hardly further), held while the target
+turns faster than towing.bridle_give_below_deg_s (early in the tow, where the full model's
+bridle does not give so); the wander is then what the give leaves.
 """
 from __future__ import annotations
 
@@ -70,12 +71,14 @@ def tangential_pull(bridle_m: np.ndarray, pull: np.ndarray, tension_n: float) ->
 class BridleGive:
     """The asleep bridle point's give under the pull's tangential part (m, the target's
     frame): the compliance times that part's change since sleep through a first-order lag,
-    held while the target turns faster than `below_deg_s`."""
+    at most `limit_m` long, held while the target turns faster than `below_deg_s`."""
 
-    def __init__(self, compliance_m_per_n: float, lag_s: float, below_deg_s: float):
+    def __init__(self, compliance_m_per_n: float, lag_s: float, below_deg_s: float,
+                 limit_m: float = math.inf):
         self.compliance = compliance_m_per_n
         self.lag_s = lag_s
         self.below_deg_s = below_deg_s
+        self.limit_m = limit_m
         self._lagged = np.zeros(3)
         self._zero = np.zeros(3)
 
@@ -91,4 +94,6 @@ class BridleGive:
         self._lagged += change
         if rate_deg_s >= self.below_deg_s:
             self._zero += change  # held
-        return self.compliance * (self._lagged - self._zero)
+        give = self.compliance * (self._lagged - self._zero)
+        length = float(np.linalg.norm(give))
+        return give if length <= self.limit_m else give * (self.limit_m / length)
