@@ -109,6 +109,14 @@ def _lagged(f: np.ndarray, lag_s: float, dt: float) -> np.ndarray:
     return lfilter([g], [1.0, g - 1.0], f, axis=0, zi=(1.0 - g) * f[:1])[0]
 
 
+def _tangential(track: np.ndarray) -> np.ndarray:
+    """(T, 3): the pull's part tangential to the body at the bridle, T (u - (u . n) n) (N),
+    n the radial at the bridle."""
+    b, pull, tension = track[:, 1:4], track[:, 4:7], track[:, 8]
+    radial = b / np.linalg.norm(b, axis=1)[:, None]
+    return tension[:, None] * (pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+
+
 def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
     """Per first-order lag of COMPLIANCE_LAGS_S: the least-squares compliance (m/N) of the
     bridle's displacement on the tangential pull T (u - (u . n) n) (n the radial at the
@@ -119,10 +127,7 @@ def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
     for lag_s in COMPLIANCE_LAGS_S:
         xs, ys = [], []
         for a in tracks:
-            t, b, pull, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 8]
-            radial = b / np.linalg.norm(b, axis=1)[:, None]
-            tangential = tension[:, None] * (
-                pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+            t, b, tangential = a[:, 0], a[:, 1:4], _tangential(a)
             keep = in_band(a[:, 7]) & (t > t[0] + DETREND_S / 2) & (t < t[-1] - DETREND_S / 2)
             xs.append(_detrended(_lagged(tangential, lag_s, dt), n)[keep].ravel())
             ys.append(_detrended(b, n)[keep].ravel())
@@ -144,10 +149,7 @@ def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: flo
     n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
     rows = []
     for a in tracks:
-        b, pull, rate, tension = a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
-        radial = b / np.linalg.norm(b, axis=1)[:, None]
-        tangential = tension[:, None] * (
-            pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+        b, pull, rate, tangential = a[:, 1:4], a[:, 4:7], a[:, 7], _tangential(a)
         for i in range(0, len(a) - n, every):
             window = slice(i, i + n)
             give = compliance_m_per_n * (_lagged(tangential[window], lag_s, dt) - tangential[i])
@@ -177,10 +179,7 @@ def give_saturation(tracks: list[np.ndarray], dt: float, lag_s: float) -> dict:
     n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
     rows = []
     for a in tracks:
-        b, pull, rate, tension = a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
-        radial = b / np.linalg.norm(b, axis=1)[:, None]
-        tangential = tension[:, None] * (
-            pull - np.einsum('ij,ij->i', pull, radial)[:, None] * radial)
+        b, pull, rate, tangential = a[:, 1:4], a[:, 4:7], a[:, 7], _tangential(a)
         for i in range(0, len(a) - n, every):
             if rate[i] >= SATURATION_BELOW_DEG_S:
                 continue
