@@ -14,8 +14,9 @@ with the long lags, where D turns back (over lags to 40 s alone fits of 0.25 to 
 good). Beside it, what moves the bridle: its displacement against the tangential pull
 (`compliance`: the bridle follows the pull like a spring, through a lag of a second or two),
 how well that give (towing.bridle_give_*) predicts the bridle over 10 s from any instant, by
-the target's rate then, against a fixed point (`give_prediction`), and how far the bridle
-gives for how large a change of the pull (`give_saturation`: the give's limit).
+the target's rate then, against a fixed point (`give_prediction`), how far the bridle gives
+for how large a change of the pull (`give_saturation`: the give's limit), and how far along
+the pull per newton of tension (`series_compliance`: the net's part of the line's compliance).
 
     .venv/bin/python bench/bridle_wander.py [--seeds 16 17 ...] [--workers 2] [--tracks F.npz]
 
@@ -24,7 +25,7 @@ without the runs, some 3 minutes on 2 cores.)
 
 Writes bench/results/bridle_wander.json: the fit (std_m, period_s, damping, the speed per
 direction std_m omega0), the measured and fitted D, the compliance per lag, the give's
-prediction and its saturation.
+prediction and its saturation, the series compliance.
 """
 from __future__ import annotations
 
@@ -138,6 +139,25 @@ def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
     return out
 
 
+def series_compliance(tracks: list[np.ndarray], dt: float) -> dict:
+    """The bridle's give along the pull (toward the chaser) per newton of tension, both less
+    their running mean over DETREND_S, through a 1 s lag, over the instants below
+    SATURATION_BELOW_DEG_S: the net's part of the line's compliance in series with the main
+    tether's (m/N), and the share of the displacement's variance it explains."""
+    n = int(DETREND_S / dt)
+    xs, ys = [], []
+    for a in tracks:
+        t, b, pull, rate, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
+        lagged = _lagged(tension[:, None], 1.0, dt)
+        keep = (rate < SATURATION_BELOW_DEG_S) & (t > t[0] + DETREND_S / 2) & (
+            t < t[-1] - DETREND_S / 2)
+        xs.append((lagged - np.convolve(lagged[:, 0], np.ones(n) / n, 'same')[:, None])[keep, 0])
+        ys.append(np.einsum('ij,ij->i', _detrended(b, n), pull)[keep])
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    c = float(x @ y / (x @ x))
+    return {'compliance_m_per_n': c, 'explained': float(1.0 - ((y - c * x) ** 2).sum() / (y @ y))}
+
+
 def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: float,
                     lag_s: float) -> list[dict]:
     """How well the asleep give (physics/wander.py's BridleGive, not held) predicts the
@@ -248,6 +268,7 @@ def main() -> None:
            'compliance': compliance(tracks, dt),
            'give_prediction': give_prediction(tracks, dt, *GIVE),
            'give_saturation': give_saturation(tracks, dt, GIVE[1]),
+           'series_compliance': series_compliance(tracks, dt),
            'instants_in_band': int(sum(in_band(a[:, 7]).sum() for a in tracks))}
     args.out.write_text(json.dumps(doc, indent=1))
     for row in doc['give_prediction']:
@@ -260,6 +281,9 @@ def main() -> None:
               f"{row['moved_m_median'] * 1000:.0f} mm (median, {row['windows']} windows)")
     print(f"give limit {doc['give_saturation']['limit_m'] * 1000:.0f} mm (the median over "
           f"changes above {SATURATION_LARGE_N:g} N)")
+    series = doc['series_compliance']
+    print(f"along the pull {series['compliance_m_per_n'] * 1000:.1f} mm/N, explaining "
+          f"{series['explained']:.2f}")
     best = max(doc['compliance'], key=lambda r: r['explained'])
     print(f"compliance {best['compliance_m_per_n'] * 1000:.1f} mm/N through a {best['lag_s']:g} s "
           f"lag, explaining {best['explained']:.2f} of the detrended displacement")
