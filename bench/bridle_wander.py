@@ -97,9 +97,10 @@ def structure(tracks: list[np.ndarray], lags: np.ndarray) -> np.ndarray:
 
 
 def _detrended(a: np.ndarray, n: int) -> np.ndarray:
-    """The (T, 3) series `a` less its running mean over n instants."""
+    """The (T, k) series `a` less its running mean over n instants."""
     k = np.ones(n) / n
-    return a - np.stack([np.convolve(a[:, j], k, mode='same') for j in range(3)], axis=1)
+    return a - np.stack([np.convolve(a[:, j], k, mode='same') for j in range(a.shape[1])],
+                        axis=1)
 
 
 def _lagged(f: np.ndarray, lag_s: float, dt: float) -> np.ndarray:
@@ -132,11 +133,15 @@ def compliance(tracks: list[np.ndarray], dt: float) -> list[dict]:
             keep = in_band(a[:, 7]) & (t > t[0] + DETREND_S / 2) & (t < t[-1] - DETREND_S / 2)
             xs.append(_detrended(_lagged(tangential, lag_s, dt), n)[keep].ravel())
             ys.append(_detrended(b, n)[keep].ravel())
-        x, y = np.concatenate(xs), np.concatenate(ys)
-        c = float(x @ y / (x @ x))
-        out.append({'lag_s': lag_s, 'compliance_m_per_n': c,
-                    'explained': float(1.0 - ((y - c * x) ** 2).sum() / (y @ y))})
+        out.append({'lag_s': lag_s, **_fit(np.concatenate(xs), np.concatenate(ys))})
     return out
+
+
+def _fit(x: np.ndarray, y: np.ndarray) -> dict:
+    """The least-squares y = c x through the origin: c (m/N) and the share of y's variance
+    it explains."""
+    c = float(x @ y / (x @ x))
+    return {'compliance_m_per_n': c, 'explained': float(1.0 - ((y - c * x) ** 2).sum() / (y @ y))}
 
 
 def series_compliance(tracks: list[np.ndarray], dt: float) -> dict:
@@ -148,14 +153,32 @@ def series_compliance(tracks: list[np.ndarray], dt: float) -> dict:
     xs, ys = [], []
     for a in tracks:
         t, b, pull, rate, tension = a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7], a[:, 8]
-        lagged = _lagged(tension[:, None], 1.0, dt)
         keep = (rate < SATURATION_BELOW_DEG_S) & (t > t[0] + DETREND_S / 2) & (
             t < t[-1] - DETREND_S / 2)
-        xs.append((lagged - np.convolve(lagged[:, 0], np.ones(n) / n, 'same')[:, None])[keep, 0])
+        xs.append(_detrended(_lagged(tension[:, None], 1.0, dt), n)[keep, 0])
         ys.append(np.einsum('ij,ij->i', _detrended(b, n), pull)[keep])
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    c = float(x @ y / (x @ x))
-    return {'compliance_m_per_n': c, 'explained': float(1.0 - ((y - c * x) ** 2).sum() / (y @ y))}
+    return _fit(np.concatenate(xs), np.concatenate(ys))
+
+
+def _windows(tracks: list[np.ndarray], dt: float):
+    """Each window of PREDICT_S from every instant PREDICT_EVERY_S apart: (the track, its
+    tangential pull, the window's first instant, its length in instants)."""
+    n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
+    for a in tracks:
+        tangential = _tangential(a)
+        for i in range(0, len(a) - n, every):
+            yield a, tangential, i, n
+
+
+def _binned(r: np.ndarray, edges: tuple) -> list[tuple[float, float, np.ndarray]]:
+    """(lo, hi, mask of the rows of r whose first column lies in [lo, hi)) per bin of edges
+    that holds any."""
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (r[:, 0] >= lo) & (r[:, 0] < hi)
+        if m.any():
+            out.append((lo, hi, m))
+    return out
 
 
 def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: float,
@@ -166,27 +189,19 @@ def give_prediction(tracks: list[np.ndarray], dt: float, compliance_m_per_n: flo
     window's start: the lag started at the tangential pull then), against the displacement
     itself (a fixed bridle's error); medians over the windows by the target's rate at the
     start (PREDICT_BINS_DEG_S)."""
-    n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
     rows = []
-    for a in tracks:
-        b, pull, rate, tangential = a[:, 1:4], a[:, 4:7], a[:, 7], _tangential(a)
-        for i in range(0, len(a) - n, every):
-            window = slice(i, i + n)
-            give = compliance_m_per_n * (_lagged(tangential[window], lag_s, dt) - tangential[i])
-            moved = b[window] - b[i]
-            u = pull[window]
-            rms = [np.sqrt(np.mean(np.sum(d * d, axis=1) - np.einsum('ij,ij->i', d, u) ** 2))
-                   for d in (moved, moved - give)]
-            rows.append((rate[i], *rms))
+    for a, tangential, i, n in _windows(tracks, dt):
+        window = slice(i, i + n)
+        give = compliance_m_per_n * (_lagged(tangential[window], lag_s, dt) - tangential[i])
+        moved = a[window, 1:4] - a[i, 1:4]
+        u = a[window, 4:7]
+        rms = [np.sqrt(np.mean(np.sum(d * d, axis=1) - np.einsum('ij,ij->i', d, u) ** 2))
+               for d in (moved, moved - give)]
+        rows.append((a[i, 7], *rms))
     r = np.array(rows)
-    out = []
-    for lo, hi in zip(PREDICT_BINS_DEG_S[:-1], PREDICT_BINS_DEG_S[1:]):
-        m = (r[:, 0] >= lo) & (r[:, 0] < hi)
-        if m.any():
-            out.append({'rate_deg_s': [lo, hi], 'windows': int(m.sum()),
-                        'fixed_error_m': float(np.median(r[m, 1])),
-                        'give_error_m': float(np.median(r[m, 2]))})
-    return out
+    return [{'rate_deg_s': [lo, hi], 'windows': int(m.sum()),
+             'fixed_error_m': float(np.median(r[m, 1])), 'give_error_m': float(np.median(r[m, 2]))}
+            for lo, hi, m in _binned(r, PREDICT_BINS_DEG_S)]
 
 
 def give_saturation(tracks: list[np.ndarray], dt: float, lag_s: float) -> dict:
@@ -196,28 +211,22 @@ def give_saturation(tracks: list[np.ndarray], dt: float, lag_s: float) -> dict:
     per bin of the change (SATURATION_BINS_N) the windows, the compliance fitting them
     (sum d . dF / sum |dF|^2) and the median |d|; `limit_m`, the median |d| over the windows
     whose change exceeds SATURATION_LARGE_N."""
-    n, every = int(round(PREDICT_S / dt)), int(round(PREDICT_EVERY_S / dt))
     rows = []
-    for a in tracks:
-        b, pull, rate, tangential = a[:, 1:4], a[:, 4:7], a[:, 7], _tangential(a)
-        for i in range(0, len(a) - n, every):
-            if rate[i] >= SATURATION_BELOW_DEG_S:
-                continue
-            end = i + n - 1
-            u = pull[end]
-            change = _lagged(tangential[i:i + n], lag_s, dt)[-1] - tangential[i]
-            moved = b[end] - b[i]
-            change, moved = change - (change @ u) * u, moved - (moved @ u) * u
-            rows.append((float(np.linalg.norm(change)), float(moved @ change),
-                         float(np.linalg.norm(moved))))
+    for a, tangential, i, n in _windows(tracks, dt):
+        if a[i, 7] >= SATURATION_BELOW_DEG_S:
+            continue
+        end = i + n - 1
+        u = a[end, 4:7]
+        change = _lagged(tangential[i:i + n], lag_s, dt)[-1] - tangential[i]
+        moved = a[end, 1:4] - a[i, 1:4]
+        change, moved = change - (change @ u) * u, moved - (moved @ u) * u
+        rows.append((float(np.linalg.norm(change)), float(moved @ change),
+                     float(np.linalg.norm(moved))))
     r = np.array(rows)
-    bins = []
-    for lo, hi in zip(SATURATION_BINS_N[:-1], SATURATION_BINS_N[1:]):
-        m = (r[:, 0] >= lo) & (r[:, 0] < hi)
-        if m.any():
-            bins.append({'change_n': [lo, hi], 'windows': int(m.sum()),
-                         'compliance_m_per_n': float(r[m, 1].sum() / (r[m, 0] ** 2).sum()),
-                         'moved_m_median': float(np.median(r[m, 2]))})
+    bins = [{'change_n': [lo, hi], 'windows': int(m.sum()),
+             'compliance_m_per_n': float(r[m, 1].sum() / (r[m, 0] ** 2).sum()),
+             'moved_m_median': float(np.median(r[m, 2]))}
+            for lo, hi, m in _binned(r, SATURATION_BINS_N)]
     return {'bins': bins, 'limit_m': float(np.median(r[r[:, 0] > SATURATION_LARGE_N, 2]))}
 
 

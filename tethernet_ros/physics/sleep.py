@@ -231,7 +231,7 @@ class NetSleep:
     under the pull and wanders on the body (physics/wander.py; towing.bridle_give_*,
     towing.bridle_wander_*), moved at each `wander_bridle`."""
 
-    def __init__(self, towing, seed: int, *, wander: bool = True):
+    def __init__(self, towing, seed: int, *, bridle_moves: bool = True):
         self.speed_mps = towing.sleep_speed_mps
         self.hold_s = towing.sleep_hold_s
         self.tension_margin = towing.sleep_tension_margin
@@ -242,10 +242,10 @@ class NetSleep:
         self._judged: tuple[float, np.ndarray] | None = None  # last judged instant, nodes
         self.proof_n = 0.0  # the largest tension the awake net has carried since closing
         self.wake_above_n = math.inf
-        self.wander = BridleWander(towing.bridle_wander_m if wander else 0.0,
+        self.wander = BridleWander(towing.bridle_wander_m if bridle_moves else 0.0,
                                    towing.bridle_wander_period_s, towing.bridle_wander_damping,
                                    seed)
-        self.give = BridleGive(towing.bridle_give_m_per_n if wander else 0.0,
+        self.give = BridleGive(towing.bridle_give_m_per_n if bridle_moves else 0.0,
                                towing.bridle_give_lag_s, towing.bridle_give_below_deg_s,
                                towing.bridle_give_limit_m)
         self._anchor = np.zeros(3)  # the bridle point at sleep, composite frame

@@ -94,7 +94,7 @@ class Solver:
         self._state = NetState(self.x, self.v, np.zeros_like(self.x), self.tension, self.folded)
         self._net = self._build_net(cfg)
         self._setup_contact(cfg)
-        self.net_sleep = (NetSleep(cfg.towing, model.seed, wander=self.rig.tether2 is None)
+        self.net_sleep = (NetSleep(cfg.towing, model.seed, bridle_moves=self.rig.tether2 is None)
                           if cfg.towing.net_model == 'rigid' and self.target is not None
                           and self.rig.tether is not None and not model.gravity.any()
                           else None)

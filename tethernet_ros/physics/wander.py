@@ -15,13 +15,14 @@ the bridle's place at sleep, stepped at record instants (semi-implicit Euler; th
 the pull removed, so the tension does no work on the point's motion). The nodes do not move.
 
 Awake, the bridle also gives under the pull's part tangential to the body like a spring
-through a lag (on the same runs: 32 mm/N through about a second, three quarters of its motion
-within two minutes): asleep it may give so (towing.bridle_give_m_per_n > 0), from where it was
-at sleep, by the compliance times the tangential pull's change since, through a first-order
-lag, at most towing.bridle_give_limit_m long (over 10 s the full model's bridle gives in
-proportion to the pull's change up to some 5 N, then hardly further), held while the target
-turns faster than towing.bridle_give_below_deg_s (early in the tow, where the full model's
-bridle does not give so); the wander is then what the give leaves.
+through a lag (on the same runs: 32 mm/N through about a second, three quarters of its
+motion about its two-minute means): asleep it may give so (towing.bridle_give_m_per_n > 0),
+from where it was at sleep, by the compliance times the tangential pull's change since,
+through a first-order lag, at most towing.bridle_give_limit_m long (over 10 s the full
+model's bridle gives in proportion to the pull's change up to some 5 N, then hardly
+further), held while the target turns faster than towing.bridle_give_below_deg_s (early in
+the tow, where the full model's bridle does not give so); the wander is then what the give
+leaves.
 """
 from __future__ import annotations
 
