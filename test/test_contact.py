@@ -118,21 +118,25 @@ def test_node_resting_on_a_face_gains_no_energy():
 @pytest.mark.parametrize('scheme', SCHEMES)
 def test_the_broad_phase_does_not_change_the_result(scheme):
     """The contacts of a step and their order follow from the state alone: another skin and
-    horizon (other candidate lists, rebuilt at other steps) give the same run to the bit."""
+    horizon (other candidate lists, rebuilt at other steps) give the same run to the bit,
+    also a skin and horizon too small for the nodes' speeds (the budgets then grow to what
+    a node can move in the step: without that, a rebuilt list would miss contacts)."""
     runs = []
-    for skin, horizon in ((0.01, 0.01), (0.05, 0.03)):
+    for skin, horizon in ((0.01, 0.01), (0.05, 0.03), (1e-4, 0.0)):
         cfg = load_config(CONFIG_DIR / 'default.yaml', [f'contact.skin_m={skin}',
                                                    f'contact.horizon_s={horizon}',
                                                    f'contact.scheme={scheme}'])
         s = Solver(build_model(cfg, 0), cfg)
         s.advance(int(round(2.2 / s.dt_s)))  # deployment, first touch and the wrap begins
         runs.append((s.x.copy(), s.v.copy(), s.tstate.copy(), s.contact_summary()))
-    (x1, v1, t1, c1), (x2, v2, t2, c2) = runs
+    (x1, v1, t1, c1), (x2, v2, t2, c2), (x3, v3, t3, c3) = runs
     assert c1['contacts_per_step'] > 0.5 and c1['rebuilds'] != c2['rebuilds']
     assert c1['candidate_pairs_per_step'] < c2['candidate_pairs_per_step']
-    np.testing.assert_array_equal(x1, x2)
-    np.testing.assert_array_equal(v1, v2)
-    np.testing.assert_array_equal(t1, t2)
+    assert c3['rebuilds'] > 0.9 * c3['steps']  # a rebuild at nearly every step
+    for x, v, t in ((x2, v2, t2), (x3, v3, t3)):
+        np.testing.assert_array_equal(x1, x)
+        np.testing.assert_array_equal(v1, v)
+        np.testing.assert_array_equal(t1, t)
 
 
 def _stacked_solver(scheme, v_top=(0.0, 0.0, 0.0), friction=0.3):

@@ -200,9 +200,10 @@ def _pair_order(pairs, count, n_elements):
 @njit(cache=True, boundscheck=False)
 def update_list(net, state, contact, body, body_on, dt):
     """Keep the candidate list valid for this step: rebuild it if `needs_rebuild` says so
-    (`node_budgets` for the frame and the budgets, `build_pairs`), or add the elements
-    unfolded since (`add_unfolded`) if that is all that changed; `moved` and `step` then
-    hold this step's values."""
+    (`node_budgets` for the frame and the budgets, each grown to what its node can reach in
+    this step if it falls short, then `build_pairs`), or add the elements unfolded since
+    (`add_unfolded`) if that is all that changed; `moved` and `step` then hold this step's
+    values."""
     change = needs_rebuild(net, state, contact, dt)
     if change == LIST_HOLDS:
         return
@@ -210,12 +211,28 @@ def update_list(net, state, contact, body, body_on, dt):
         if add_unfolded(net, state, contact):
             return
     node_budgets(state, contact, body, body_on)
-    contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
     contact.x_build[:, :] = state.x
+    needs_rebuild(net, state, contact, dt)  # this step's bounds in the new frame
+    _cover_step(contact)
+    contact.pairs, contact.gaps = build_pairs(net, state, contact.budget)
     contact.x_prev[:, :] = state.x
     contact.listed = ~state.folded
-    needs_rebuild(net, state, contact, dt)
     contact.stats[S_REBUILDS] += 1
+
+
+@njit(cache=True, boundscheck=False)
+def _cover_step(contact):
+    """Grow each node's budget to at least what `needs_rebuild` requires of it in this step
+    (k times its step bound plus half the spin reach, with a margin for the rounding of its
+    displacement since the build): a skin and horizon too small for the node's speed would
+    otherwise leave the new list short of this step's contacts. With the defaults the
+    budgets already exceed it: the list is the same."""
+    budget, steps, bounds = contact.budget, contact.step, contact.bounds
+    factor, half_spin = bounds[B_FACTOR], 0.5 * bounds[B_SPIN_REACH]
+    for i in range(budget.shape[0]):
+        need = (factor * steps[i] + half_spin) * (1.0 + 1e-9) + 1e-9
+        if budget[i] < need:
+            budget[i] = need
 
 
 @njit(cache=True, boundscheck=False)
