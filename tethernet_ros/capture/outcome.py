@@ -62,10 +62,13 @@ def body_far_face(target: TargetModel, states: np.ndarray, axis: np.ndarray) -> 
 
 def blocks_behind(model: NetModel, target: TargetModel, x: np.ndarray,
                   tstate: np.ndarray) -> int:
-    """How many blocks are beyond the body's far face along the launch axis."""
+    """How many blocks are beyond the body's far face along the launch axis a: its farthest
+    corner lies at c . a + sum_j h_j |(R^T a)_j| (c the centre, h the half extents; the
+    largest of body_far_face's eight corners, in one sum)."""
     axis = model.launch_axis
-    far = body_far_face(target, tstate[None], axis)
-    return int(np.count_nonzero(x[None, model.block_nodes] @ axis > far[:, None]))
+    spread = np.abs(rotation(np.ascontiguousarray(tstate[6:10])).T @ axis)
+    far = tstate[0:3] @ axis + spread @ target.boxes[0, 3:6]
+    return int(np.count_nonzero(x[model.block_nodes] @ axis > far))
 
 
 def spin_deg_s(target: TargetModel, state: np.ndarray) -> float:

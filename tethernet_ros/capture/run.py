@@ -259,8 +259,8 @@ class CaptureRun:
         chaser and the winch."""
         builtin, mode = self._builtin_command()
         ext = self._external
-        command, _ = saturate(replace(builtin, **ext), self._limits)
-        asked = replace(builtin, **self._asked)
+        command, _ = saturate(replace(builtin, **ext) if ext else builtin, self._limits)
+        asked = replace(builtin, **self._asked) if self._asked else builtin
         rig = self.solver.rig
         rig.set_wrench(command.force_n, command.torque_nm)
         rig.set_winch_setpoint(command.winch_tension_n)

@@ -31,15 +31,16 @@ BLOCK_FRAMES = 128  # frames summarised together (about 2 MB of copies at subdiv
 
 @dataclass
 class Frame:
-    """One record instant, copied out of the run (what `record` recorded there)."""
+    """One record instant, copied out of the run (what `record` recorded there; a frame
+    not whole has k, time_s, x, v and tension, the rest None)."""
 
     k: int                     # its index, 0 at launch
     time_s: float              # k record intervals
     x: np.ndarray              # (n, 3) m
     v: np.ndarray              # (n, 3) m/s
     tension: np.ndarray        # (e,) N
-    momentum: np.ndarray       # (3,) kg m/s
-    energy: dict[str, float]
+    momentum: np.ndarray | None  # (3,) kg m/s
+    energy: dict[str, float] | None
     tstate: np.ndarray | None  # (13,), target on
     events: np.ndarray | None  # (N_EVENTS,), target on
     rig: dict | None           # closing line and tether metrics, when present
@@ -146,10 +147,12 @@ def simulate_run(run: CaptureRun, *, progress: Progress | None = None, keep: int
     wall_s: the stepping and recording, without the callbacks. Raises DivergenceError if
     the run diverges (the frames until then have gone to the callbacks)."""
     recording = _Recording(run, keep, on_block)
+    sunk = bool(on_frame or on_block)  # every frame whole, else only those kept and the last
+    last = run.n_frames - 1
     outside = 0.0
     start = time.perf_counter()
     for k in frames(run):
-        frame = record(run, k)
+        frame = record(run, k, whole=sunk or k == last or recording.keeps(k))
         recording.add(frame)
         if on_frame:
             t0 = time.perf_counter()
@@ -162,9 +165,15 @@ def simulate_run(run: CaptureRun, *, progress: Progress | None = None, keep: int
     return recording.result(time.perf_counter() - start - outside)
 
 
-def record(run: CaptureRun, k: int) -> Frame:
-    """Frame k of `run`, at its record instant."""
+def record(run: CaptureRun, k: int, *, whole: bool = True) -> Frame:
+    """Frame k of `run`, at its record instant; with `whole` False only what a run's
+    summary reads of a frame it does not keep (k, time, positions, velocities, tensions),
+    its other fields None (the energies, metrics and control are the costly part)."""
     s = run.solver
+    if not whole:
+        return Frame(k=k, time_s=float(k * run.stride) * s.dt_s, x=s.x.copy(), v=s.v.copy(),
+                     tension=s.tension.copy(), momentum=None, energy=None, tstate=None,
+                     events=None, rig=None, chaser=None, control=None)
     targeted = s.target is not None
     rig = None
     if s.rig.present:
@@ -196,6 +205,10 @@ class _Recording:
         self._tension = TensionPeaks(run.model)
         self._speeds: list[float] = []
         self._kept = _Kept(run, keep)
+
+    def keeps(self, k: int) -> bool:
+        """Whether frame k will be kept (`simulate_run`'s keep)."""
+        return self._kept.keeps(k)
 
     def add(self, frame: Frame) -> None:
         self._block.append(frame)
@@ -267,7 +280,14 @@ class _Kept:
         self.count = 0     # frames kept, in slots 0 .. count - 1
         self.newest = False  # slot `count` holds the newest frame (not kept)
 
+    def keeps(self, k: int) -> bool:
+        """Whether frame k, added next, will be kept."""
+        return k < self.head or self.tail > 0 and (k - self.head) % self.step == 0
+
     def add(self, f: Frame, series: dict[str, float]) -> None:
+        if f.energy is None:  # not whole (`record`): neither kept nor the last
+            self.newest = False
+            return
         i = self.count
         self.k[i], self.t[i], self.x[i], self.v[i] = f.k, f.time_s, f.x, f.v
         self.tension[i], self.momentum[i] = f.tension, f.momentum
@@ -283,7 +303,7 @@ class _Kept:
         for history, value in ((self.rig, f.rig), (self.control, f.control)):
             if history is not None:
                 history[i] = value
-        kept = f.k < self.head or self.tail > 0 and (f.k - self.head) % self.step == 0
+        kept = self.keeps(f.k)
         self.newest = not kept
         if kept:
             self.count += 1

@@ -19,6 +19,7 @@ import numpy as np
 
 from tethernet_ros.config import Config
 from tethernet_ros.errors import InputError
+from tethernet_ros.physics.target import norm3
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ def scalar(name: str, value) -> float:
 
 def saturate_norm(v: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
     """`v` scaled down to magnitude `limit` if longer (direction kept); and whether it was."""
-    norm = float(np.linalg.norm(v))
+    norm = norm3(v)
     if norm <= limit:
         return v, False
     return v * (limit / norm), True

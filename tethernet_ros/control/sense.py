@@ -7,12 +7,11 @@ Sense from its estimate.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from tethernet_ros.physics.target import T_IX, T_MASS, body_omega, rotation
+from tethernet_ros.physics.target import T_IX, T_MASS, body_omega, norm3, rotation
 
 
 @dataclass(frozen=True)
@@ -60,7 +59,7 @@ def sense_of(rig, x: np.ndarray, tstate: np.ndarray, target_params: np.ndarray) 
     return Sense(tstate[0:3].copy(), tstate[3:6].copy(), omega(tstate, target_params),
                  tstate[10:13].copy(), c[0:3].copy(), c[3:6].copy(),
                  omega(c, rig.chaser_params), spool,
-                 axis / max(float(np.linalg.norm(axis)), 1e-12), bridle,
+                 axis / max(norm3(axis), 1e-12), bridle,
                  float(target_params[T_MASS]), float(rig.chaser_params[T_MASS]),
                  float(rig.chaser_params[T_IX]), pair)
 
@@ -69,12 +68,6 @@ def omega(state: np.ndarray, params: np.ndarray) -> np.ndarray:
     """A rigid body's angular velocity (rad/s, launcher frame) from its state."""
     return body_omega(np.ascontiguousarray(state[6:10]), np.ascontiguousarray(state[10:13]),
                       params)
-
-
-def norm3(v: np.ndarray) -> float:
-    """|v| of a 3-vector, as np.linalg.norm computes it (sqrt of the dot), without its
-    overhead (the law runs at every record instant)."""
-    return math.sqrt(v.dot(v))
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from tethernet_ros.physics.target import (
     T_MASS,
     angular_velocity,
     inverse_inertia_world,
+    norm3,
     rotation,
     target_state,
 )
@@ -308,7 +309,7 @@ class Rigging:
     @property
     def thrust_n(self) -> float:
         """The magnitude of the chaser's thrust now (N)."""
-        return float(np.linalg.norm(self.wrench[W_FORCE:W_FORCE + 3]))
+        return norm3(self.wrench[W_FORCE:W_FORCE + 3])
 
     @property
     def winch_mode(self) -> str:
@@ -397,7 +398,7 @@ class Rigging:
         """Centre-to-centre distance of chaser and target (m; inf without either)."""
         if self.tether is None or tstate is None:
             return math.inf
-        return float(np.linalg.norm(target_state(tstate).position - self.chaser[0:3]))
+        return norm3(tstate[0:3] - self.chaser[0:3])
 
     def metrics(self, x: np.ndarray, tstate: np.ndarray | None, *,
                 closed: bool) -> dict[str, float]:

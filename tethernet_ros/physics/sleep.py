@@ -27,6 +27,7 @@ from tethernet_ros.physics.target import (
     angular_velocity,
     integrate_target,
     inverse_inertia_world,
+    norm3,
     rotation,
     spin_rate_deg_s,
     target_state,
@@ -266,7 +267,7 @@ class NetSleep:
         body = target_state(self.composite.state)
         line = attach_point - bridle_point(self.composite)
         frame = rotation(np.ascontiguousarray(body.quaternion))
-        return frame.T @ line / max(float(np.linalg.norm(line)), 1e-12)
+        return frame.T @ line / max(norm3(line), 1e-12)
 
     def wake_cause(self, tension_n: float, attach_point: np.ndarray) -> str | None:
         """Why the load wakes the sleeping net now, or None."""

@@ -168,13 +168,19 @@ def body_omega(quaternion, angular_momentum, params):
                             angular_momentum)
 
 
+def norm3(v: np.ndarray) -> float:
+    """|v| of a 3-vector, as np.linalg.norm computes it (the square root of the dot, the same
+    bits), without its overhead (the record instants call it some ten times each)."""
+    return math.sqrt(v.dot(v))
+
+
 def spin_rate_deg_s(state: np.ndarray, params: np.ndarray) -> float:
     """|omega| (deg/s) of the target in one state (STATE_SIZE,)."""
     views = target_state(state)
     rot = rotation(views.quaternion)
     inertia = np.array([params[T_IX], params[T_IY], params[T_IZ]])
     omega = rot @ ((rot.T @ views.angular_momentum) / inertia)
-    return math.degrees(float(np.linalg.norm(omega)))
+    return math.degrees(norm3(omega))
 
 
 @njit(cache=True, boundscheck=False)
