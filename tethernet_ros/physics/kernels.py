@@ -30,13 +30,16 @@ from tethernet_ros.physics.rigging import (
     LP_WINCHES,
     idle_rig,
 )
+from tethernet_ros.physics.sleep import advance_asleep, merge, split
 from tethernet_ros.physics.state import ContactState, Net, NetState, Target
 from tethernet_ros.physics.target import (
     BODY,
+    N_BOX,
     N_EVENTS,
     N_TPARAMS,
     STATE_SIZE,
     integrate_target,
+    new_events,
     rigid_motion,
     target_contact,
     target_state,
@@ -361,21 +364,22 @@ def energies(net, state, x_ref):
 
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel, on a two-node problem with the container
-    types the Solver builds."""
+    types the Solver builds (the asleep net's too: its first sleep must not stall a run)."""
     x = np.zeros((2, 3))
     x[1, 0] = 1.1
-    one = np.ones(1)
-    net = Net(mass=np.ones(2), inv_mass=np.ones(2), elem_i=[0], elem_j=[1], rest_length=one,
+    v, mass, one = np.zeros((2, 3)), np.ones(2), np.ones(1)
+    net = Net(mass=mass, inv_mass=np.ones(2), elem_i=[0], elem_j=[1], rest_length=one,
               stiffness=one, damping=np.zeros(1), segment_reduced_mass=one,
               elem_radius=np.full(1, 1e-3), node_radius=np.full(2, 1e-3), gravity=np.zeros(3),
               unfold_force_n=0.0, unfold_dt_s=1.0, segment_elements=1)
-    state = NetState(x=x, v=np.zeros((2, 3)), force=np.zeros((2, 3)), tension=np.zeros(1),
+    state = NetState(x=x, v=v, force=np.zeros((2, 3)), tension=np.zeros(1),
                      folded=np.ones(1, np.bool_))
     advance(net, state, 1e-3, 1)
     tstate = np.zeros(STATE_SIZE)
     views = target_state(tstate)
     views.quaternion[0] = 1.0
-    target = Target(*views, params=np.ones(N_TPARAMS), events=np.zeros(N_EVENTS),
+    tparams = np.ones(N_TPARAMS)
+    target = Target(*views, params=tparams, events=np.zeros(N_EVENTS),
                     boxes=np.array([[0.0, 0.0, 0.0, 0.5, 0.5, 0.5, BODY]]))
     for scheme in range(len(SCHEMES)):
         contact = ContactState(pairs=np.zeros((0, 2), np.int64), gaps=np.zeros(0),
@@ -386,3 +390,7 @@ def warm_up() -> None:
                                horizon_s=0.01, stats=np.zeros(N_STATS), scheme=scheme)
         advance_contact(net, state, contact, target, idle_rig(), 1e-3, 1, 0.0, True, True)
     energies(net, state, x)
+    asleep = merge(x, v, mass, tstate, tparams, np.zeros(1, np.int64))
+    body = Target(*target_state(asleep.state), asleep.params, np.zeros((0, N_BOX)), new_events())
+    advance_asleep(body, asleep.bridle_body, asleep.bridle2_body, idle_rig(), contact, 1e-3, 1)
+    split(asleep, x, v, tstate, tparams)
