@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import njit
 
-from tethernet_ros.physics.closing import line_forces, reel_in
+from tethernet_ros.physics.closing import free_line_energy, line_forces, reel_in
 from tethernet_ros.physics.contact import N_STATS, S_STEPS, self_contact
 from tethernet_ros.physics.contact_fast import FAST, SCHEMES, fast_contact
 from tethernet_ros.physics.contact_list import N_BOUNDS, N_FRAME, update_list
@@ -38,9 +38,13 @@ from tethernet_ros.physics.target import (
     N_EVENTS,
     N_TPARAMS,
     STATE_SIZE,
+    angular_velocity,
+    body_omega,
     integrate_target,
+    inverse_inertia_world,
     new_events,
     rigid_motion,
+    rotation,
     target_contact,
     target_state,
 )
@@ -394,3 +398,9 @@ def warm_up() -> None:
     body = Target(*target_state(asleep.state), asleep.params, np.zeros((0, N_BOX)), new_events())
     advance_asleep(body, asleep.bridle_body, asleep.bridle2_body, idle_rig(), contact, 1e-3, 1)
     split(asleep, x, v, tstate, tparams)
+    # and those the record instants call from Python (energies, the law's Sense)
+    free_line_energy(one, one, 0.5, 1.0)
+    angular_velocity(inverse_inertia_world(rotation(views.quaternion), tparams),
+                     np.ascontiguousarray(views.angular_momentum))
+    body_omega(np.ascontiguousarray(views.quaternion),
+               np.ascontiguousarray(views.angular_momentum), tparams)
