@@ -186,13 +186,15 @@ def speed(args) -> dict:
     rows = []
     for sub in args.subdivisions:
         for model in args.models:
-            runs = [fly((0, [], model, args.duration, sub)) for _ in range(args.repeats)]
+            runs, simulated = [], []
+            for _ in range(args.repeats):  # alternating: a drifting machine biases neither
+                runs.append(fly((0, [], model, args.duration, sub)))
+                simulated.append(fly_simulate(model, args.duration, sub))
             runs.sort(key=lambda r: r['wall_s'])
+            simulated.sort()
             median = runs[len(runs) // 2]
             median.pop('rate_series')
             median['wall_s_all'] = [r['wall_s'] for r in runs]
-            simulated = sorted(fly_simulate(model, args.duration, sub)
-                               for _ in range(args.repeats))
             median['simulate_wall_s_all'] = simulated
             median['simulate_real_time_factor'] = args.duration / simulated[len(simulated) // 2]
             rows.append(median)
