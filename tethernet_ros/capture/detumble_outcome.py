@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tethernet_ros.control.sense import Sense, bridle_axis, line_and_swing, norm3
+from tethernet_ros.control.sense import Sense, bridle_axis, line_and_swing
+from tethernet_ros.physics.target import norm3
 
 ENVELOPE_S = 10.0  # residual_rate_deg_s, axial_rate_deg_s: the largest over this last span
 SHARES_EVERY_S = 1.0  # the outcome's series of the momentum shares (the bag: every instant)

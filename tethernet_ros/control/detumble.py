@@ -30,7 +30,8 @@ import numpy as np
 
 from tethernet_ros.config import Config, DetumbleConfig
 from tethernet_ros.control.command import Command
-from tethernet_ros.control.sense import Sense, bridle_axis, cross3, line_and_swing, norm3
+from tethernet_ros.control.sense import Sense, bridle_axis, cross3, line_and_swing
+from tethernet_ros.physics.target import norm3
 
 
 def detumble_command(cfg: Config, s: Sense, separation_ref_m: float) -> Command:
