@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from tethernet_ros.capture.outcome import body_far_face
+from tethernet_ros.capture.outcome import rotations
 from tethernet_ros.capture.simulation import ensemble_seeds, simulate
 from tethernet_ros.capture.statistics import ensemble_summary
 from tethernet_ros.config import load_config
@@ -111,6 +111,15 @@ def test_a_body_moved_out_of_the_wrapped_net_is_released():
     gap = out['released_s'] - last_contact  # whole record intervals after the last contact
     assert cfg.capture.release_s <= gap < cfg.capture.release_s + interval + 1e-9
     assert moved_s < out['released_s'] <= moved_s + cfg.capture.release_s + interval + 1e-9
+
+
+def body_far_face(target, states: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(T,) coordinate along `axis` of the main body's farthest corner at each frame, from
+    its eight corners (independent of outcome.blocks_behind's one sum)."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = signs * target.boxes[0, 3:6]                     # (8, 3) body frame
+    world = np.einsum('tij,kj->tki', rotations(states[:, 6:10]), corners)  # about the centre
+    return states[:, 0:3] @ axis + (world @ axis).max(axis=1)
 
 
 def test_wrap_criterion_holds_in_the_geometry(mission):

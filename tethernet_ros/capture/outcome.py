@@ -37,7 +37,6 @@ CAPTURED, WING_STRIKE, MISSED, NO_WRAP = 'captured', 'wing strike', 'missed', \
 SECURED, RELEASED = 'secured', 'released'
 CQI_SCALE = 0.8  # capture quality samples the body at this fraction of its half extents
 HULL_TOLERANCE_M = 1e-9  # a sample point this close outside a hull facet counts as inside
-CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
 
 
 def rotations(quats: np.ndarray) -> np.ndarray:
@@ -52,19 +51,11 @@ def rotations(quats: np.ndarray) -> np.ndarray:
     ], -2)
 
 
-def body_far_face(target: TargetModel, states: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """(T,) coordinate along `axis` of the main body's farthest corner at each frame."""
-    corners = CORNER_SIGNS * target.boxes[0, 3:6]               # (8, 3) body frame
-    rot = rotations(states[:, 6:10])                          # (T, 3, 3)
-    world = np.einsum('tij,kj->tki', rot, corners)             # (T, 8, 3) about the centre
-    return states[:, 0:3] @ axis + (world @ axis).max(axis=1)
-
-
 def blocks_behind(model: NetModel, target: TargetModel, x: np.ndarray,
                   tstate: np.ndarray) -> int:
     """How many blocks are beyond the body's far face along the launch axis a: its farthest
-    corner lies at c . a + sum_j h_j |(R^T a)_j| (c the centre, h the half extents; the
-    largest of body_far_face's eight corners, in one sum)."""
+    corner lies at c . a + sum_j h_j |(R^T a)_j| (c the centre, h the half extents, R the
+    attitude: the largest over the eight corners, in one sum)."""
     axis = model.launch_axis
     spread = np.abs(rotation(np.ascontiguousarray(tstate[6:10])).T @ axis)
     far = tstate[0:3] @ axis + spread @ target.boxes[0, 3:6]
